@@ -1,0 +1,84 @@
+"""The ``flatfloor`` command line. Heavy modules are imported only by the command that runs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+SCENARIOS = ("circle", "line", "semicircle", "coast")
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--config", action="append", default=[], metavar="FILE.yaml",
+        help="config file (repeatable; later files override earlier ones)",
+    )
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="override one config key, e.g. --set plant.mass=225 (value parsed as YAML)",
+    )
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="flatfloor",
+        description="Simulate and control air-bearing platforms on a flat-floor testbed.",
+    )
+    from flatfloor import __version__
+
+    parser.add_argument("--version", action="version", version=f"flatfloor {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    run = sub.add_parser("run", help="run a scenario and write metrics, timeseries and figures")
+    run.add_argument("scenario", choices=SCENARIOS, metavar="SCENARIO",
+                     help="one of: " + ", ".join(SCENARIOS))
+    run.add_argument("--floor", metavar="flat|default|PATH.png",
+                     help="floor height map (sets floor.map)")
+    run.add_argument("--seed", type=int, help="random seed (sets seed)")
+    run.add_argument("--out", default="out/run", metavar="DIR", help="output folder")
+    _common(run)
+
+    plan = sub.add_parser("plan", help="plan an optimal trajectory between two states")
+    plan.add_argument("--from", dest="from_state", required=True, metavar="S",
+                      help="start state: 7 comma-separated numbers x,y,θ,ẋ,ẏ,θ̇,ω_w")
+    plan.add_argument("--to", dest="to_state", required=True, metavar="S",
+                      help="final state, as --from")
+    plan.add_argument("--duration", type=float, required=True, metavar="T", help="[s]")
+    plan.add_argument("--knots", type=int, metavar="N", help="knots (default planner.knots)")
+    plan.add_argument("--out", required=True, metavar="FILE.json", help="trajectory file")
+    _common(plan)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from flatfloor.errors import FlatfloorError
+
+    try:
+        if args.command == "run":
+            from flatfloor.commands.run import run_run
+
+            return run_run(args)
+        if args.command == "plan":
+            from flatfloor.commands.plan import run_plan
+
+            return run_plan(args)
+    except FlatfloorError as e:
+        if args.debug:
+            raise
+        print(f"flatfloor: error: {e}", file=sys.stderr)
+        return e.exit_status
+    except KeyboardInterrupt:
+        print("flatfloor: interrupted", file=sys.stderr)
+        return 130
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

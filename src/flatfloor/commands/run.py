@@ -1,0 +1,29 @@
+"""``flatfloor run SCENARIO``: run a scenario and write its outputs."""
+
+from __future__ import annotations
+
+import argparse
+
+from flatfloor.io.config import load_config
+
+
+def run_run(args: argparse.Namespace) -> int:
+    from flatfloor.io.outputs import prepare_out_dir, write_json, write_timeseries
+    from flatfloor.scenarios import run_scenario
+
+    overrides = list(args.set or [])
+    if args.floor is not None:
+        overrides.append(f"floor.map={args.floor}")
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    cfg = load_config(args.config or [], overrides)
+    out = prepare_out_dir(args.out)
+    outcome = run_scenario(args.scenario, cfg)
+    write_timeseries(out / "timeseries.csv", outcome.result)
+    write_json(out / "metrics.json", outcome.metrics)
+    m = outcome.metrics
+    summary = ", ".join(
+        f"{k} {m[k]:.4g}" for k in ("e_xy_m", "e_theta_deg", "wall_time_s") if m[k] is not None
+    )
+    print(f"{args.scenario}: {summary}; wrote {out}/metrics.json, {out}/timeseries.csv")
+    return 0

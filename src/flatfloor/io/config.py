@@ -1,0 +1,386 @@
+"""Configuration: YAML files and ``--set`` overrides loaded into typed, validated models.
+
+Sections: ``platform, plant, floor, sensors, controller, planner, modulator, observer,
+scenario, sim`` and a top-level ``seed``. Values are SI units and radians, except keys ending
+in ``_deg``. Unknown keys and wrong types are errors that name the key.
+
+``plant`` has the keys of ``platform`` (plus model-error keys of its own) and defaults to it:
+the truth plant is the controller's platform unless something is overridden.
+
+Loading order: embedded defaults ← each ``--config`` file in turn ← each ``--set`` in turn.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+)
+
+from flatfloor.errors import ConfigError
+
+SECTIONS = (
+    "platform",
+    "plant",
+    "floor",
+    "sensors",
+    "controller",
+    "planner",
+    "modulator",
+    "observer",
+    "scenario",
+    "sim",
+)
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("must be a finite number")
+    return v
+
+
+Finite = Annotated[float, Field(strict=True), AfterValidator(_finite)]
+Positive = Annotated[float, Field(strict=True, gt=0), AfterValidator(_finite)]
+NonNegative = Annotated[float, Field(strict=True, ge=0), AfterValidator(_finite)]
+Int = Annotated[int, Field(strict=True)]
+Vec2 = tuple[Finite, Finite]
+State7 = tuple[Finite, Finite, Finite, Finite, Finite, Finite, Finite]
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors; numbers are never parsed
+    from text (every numeric field is strict)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ThrusterSpec(Section):
+    """One thruster in the body frame."""
+
+    position: Vec2 = Field(description="point of application [m], body frame")
+    direction: Vec2 = Field(description="direction of the force on the platform, body frame")
+    force: Positive | None = Field(None, description="thrust [N]; default platform.thruster_force")
+
+    @field_validator("direction")
+    @classmethod
+    def _nonzero(cls, v: Vec2) -> Vec2:
+        if math.hypot(*v) < 1e-9:
+            raise ValueError("direction must not be the zero vector")
+        return v
+
+
+class PlatformConfig(Section):
+    """The platform as the controller models it (defaults: the ESA REACSA platform)."""
+
+    mass: Positive = 221.67
+    inertia: Positive = Field(12.223, description="whole-system moment of inertia about z [kg m^2]")
+    wheel_inertia: Positive = 0.047
+    radius: Positive = Field(0.35, description="outer radius of the platform [m]")
+    thruster_force: Positive = 10.0
+    thruster_arm: Positive = 0.35
+    thrusters: list[ThrusterSpec] | None = Field(
+        None, description="explicit thruster list; default: the ESA layout from thruster_arm"
+    )
+    wheel_torque_limit: Positive = 1.44
+    wheel_speed_limit: Positive = Field(62.83185307179586, description="[rad/s] (600 rpm)")
+    pad_radius: Positive = Field(0.25, description="radius of the three air-bearing pads' circle")
+
+
+class PlantConfig(PlatformConfig):
+    """The truth plant: the platform's keys (defaulting to ``platform``) plus model errors."""
+
+    thruster_force_scale: list[Positive] | None = None
+    thruster_angle_error_deg: list[Finite] | None = None
+    thruster_position_error: list[Vec2] | None = None
+    valve_delay: NonNegative | tuple[NonNegative, NonNegative] = Field(
+        0.0, description="valve opening delay, or (opening, closing) delays [s]"
+    )
+    failed_thrusters: list[Int] = Field(default_factory=list)
+    stuck_open_thrusters: list[Int] = Field(default_factory=list)
+    wheel_friction_viscous: NonNegative = Field(0.0, description="[N m s/rad]")
+    wheel_friction_coulomb: NonNegative = Field(0.0, description="[N m]")
+
+
+class FloorConfig(Section):
+    """The floor: a Gazebo-style height map, or perfectly flat."""
+
+    map: str = Field("flat", description="'flat', 'default' or a path to a PNG height map")
+    size: Positive | Vec2 = Field(9.0, description="side of the map [m], or (x, y) sides")
+    height_range: NonNegative = Field(
+        0.0008, description="height of a white pixel above a black one [m]"
+    )
+    area: Vec2 = Field((4.8, 9.0), description="usable floor (x, y) extent, centred [m]")
+    contact: Literal["pads", "single"] = "pads"
+
+    @field_validator("area")
+    @classmethod
+    def _positive_area(cls, v: Vec2) -> Vec2:
+        if min(v) <= 0:
+            raise ValueError("both sides must be positive")
+        return v
+
+
+class SensorsConfig(Section):
+    """Motion capture and wheel encoder."""
+
+    rate: Positive = Field(10.0, description="motion-capture rate [Hz]")
+    latency: NonNegative = Field(0.0, description="motion-capture latency [s]")
+    dropout_probability: Annotated[float, Field(strict=True, ge=0, lt=1)] = 0.0
+    sigma_position: NonNegative = 0.005
+    sigma_velocity: NonNegative = 0.005
+    sigma_angle_deg: NonNegative = 0.5
+    sigma_angular_velocity: NonNegative = Field(math.radians(0.5), description="[rad/s]")
+    sigma_wheel: NonNegative = Field(0.1, description="wheel encoder noise [rad/s]")
+
+
+class ControllerConfig(Section):
+    type: str = "flatfloor.control.tvlqr:TVLQR"
+    rate: Positive = Field(10.0, description="controller rate [Hz]")
+    q: list[NonNegative] | None = Field(None, description="diagonal of Q; default Bryson")
+    r: list[NonNegative] | None = Field(None, description="diagonal of R; default Bryson")
+    qf: list[NonNegative] | None = Field(None, description="diagonal of Q_f; default Q")
+
+
+class PlannerConfig(Section):
+    knots: Annotated[int, Field(strict=True, ge=3)] = 41
+    r: list[NonNegative] | None = Field(None, description="diagonal of R; default identity")
+    max_speed: Positive = Field(1.0, description="[m/s]")
+    max_angular_rate_deg: Positive = Field(30.0, description="[deg/s]")
+    tolerance: Positive = 1e-10
+    max_iterations: Annotated[int, Field(strict=True, ge=1)] = 500
+
+
+class ModulatorConfig(Section):
+    type: str = "sigma_delta"
+    min_on: NonNegative = 0.1
+    min_off: NonNegative = 0.2
+
+
+class ObserverConfig(Section):
+    type: str = "flatfloor.control.observer:KalmanFilter"
+
+
+class ScenarioConfig(Section):
+    initial_state: State7 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    duration: Positive | None = Field(None, description="run length [s]; default per scenario")
+    segment_duration: Positive = 5.0
+    radius: Positive = 0.5
+    center: Vec2 = (0.5, 2.0)
+    states: Annotated[int, Field(strict=True, ge=2)] = 40
+
+
+class SimConfig(Section):
+    dt: Positive = Field(0.001, description="physics step [s]")
+
+    @field_validator("dt")
+    @classmethod
+    def _fine_enough(cls, v: float) -> float:
+        if v > 0.001 + 1e-15:
+            raise ValueError("must be 0.001 s (1 kHz) or finer")
+        return v
+
+
+class Config(Section):
+    """A whole run's configuration."""
+
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    platform: PlatformConfig = PlatformConfig()
+    plant: PlantConfig = PlantConfig()
+    floor: FloorConfig = FloorConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    controller: ControllerConfig = ControllerConfig()
+    planner: PlannerConfig = PlannerConfig()
+    modulator: ModulatorConfig = ModulatorConfig()
+    observer: ObserverConfig = ObserverConfig()
+    scenario: ScenarioConfig = ScenarioConfig()
+    sim: SimConfig = SimConfig()
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read config ({e.strerror or e})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or "invalid YAML"
+        raise ConfigError(f"{path}{where}: {problem}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a config file must be a mapping of sections")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``a.b.c=value`` (value as YAML) into (["a", "b", "c"], value)."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE, e.g. platform.mass=220")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {key}: the value {value!r} is not valid YAML") from None
+    return key.split("."), parsed
+
+
+def _apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
+    node = raw
+    for part in path[:-1]:
+        child = node.get(part)
+        if child is None:
+            child = {}
+            node[part] = child
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {'.'.join(path)}: {part} is not a section")
+        node = child
+    node[path[-1]] = value
+
+
+def _suggest(name: str, choices: list[str]) -> str:
+    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _model_for(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    model: Any = Config
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        field = getattr(model, "model_fields", {}).get(part)
+        if field is None:
+            return None
+        ann = field.annotation
+        # unwrap Optional[...] / list[...]
+        for cand in (ann, *getattr(ann, "__args__", ())):
+            inner = getattr(cand, "__args__", (cand,))
+            for c in (cand, *inner):
+                if isinstance(c, type) and issubclass(c, BaseModel):
+                    model = c
+                    break
+            else:
+                continue
+            break
+        else:
+            return None
+    return model if isinstance(model, type) else None
+
+
+def _format_error(err: ValidationError, source: str) -> str:
+    e = err.errors()[0]
+    loc = tuple(e["loc"])
+    key = ".".join(str(p) for p in loc) or "(top level)"
+    if e["type"] == "extra_forbidden":
+        model = _model_for(loc)
+        hint = _suggest(str(loc[-1]), list(model.model_fields)) if model else ""
+        return f"{source}: unknown key {key}{hint}"
+    msg = e["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    value = e.get("input")
+    shown = "" if isinstance(value, dict) else f" (got {value!r})"
+    return f"{source}: {key}: {msg}{shown}"
+
+
+def build_config(raw: dict[str, Any], source: str = "config") -> Config:
+    """Validate a raw mapping (already merged) into a :class:`Config`."""
+    for k in raw:
+        if k not in SECTIONS and k != "seed":
+            raise ConfigError(
+                f"{source}: unknown section {k}{_suggest(str(k), [*SECTIONS, 'seed'])}"
+            )
+    raw = dict(raw)
+    platform_raw = raw.get("platform") or {}
+    plant_raw = raw.get("plant") or {}
+    if not isinstance(platform_raw, dict) or not isinstance(plant_raw, dict):
+        bad = "platform" if not isinstance(platform_raw, dict) else "plant"
+        raise ConfigError(f"{source}: {bad} must be a mapping of keys")
+    # the plant defaults to the controller's platform, key by key
+    raw["plant"] = {**platform_raw, **plant_raw}
+    try:
+        cfg = Config.model_validate(raw)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err, source)) from None
+    _check_consistency(cfg, source)
+    return cfg
+
+
+def _check_consistency(cfg: Config, source: str) -> None:
+    from flatfloor.model.platform import thruster_specs
+
+    n = len(thruster_specs(cfg.plant))
+    for key in ("thruster_force_scale", "thruster_angle_error_deg", "thruster_position_error"):
+        value = getattr(cfg.plant, key)
+        if value is not None and len(value) != n:
+            raise ConfigError(
+                f"{source}: plant.{key}: expected {n} values (one per thruster), got {len(value)}"
+            )
+    for key in ("failed_thrusters", "stuck_open_thrusters"):
+        for i in getattr(cfg.plant, key):
+            if not 0 <= i < n:
+                raise ConfigError(f"{source}: plant.{key}: no thruster {i} (have 0…{n - 1})")
+    if cfg.platform.thrusters is not None and len(thruster_specs(cfg.platform)) != n:
+        raise ConfigError(f"{source}: plant and platform must list the same number of thrusters")
+
+
+def load_config(
+    files: list[str | Path] | None = None,
+    overrides: list[str] | None = None,
+    base: dict[str, Any] | None = None,
+) -> Config:
+    """Load the configuration.
+
+    Parameters
+    ----------
+    files : YAML files applied in order over the embedded defaults.
+    overrides : ``KEY=VALUE`` strings (value parsed as YAML) applied last.
+    base : a raw mapping applied before the files (e.g. a scenario's own defaults).
+
+    Raises
+    ------
+    ConfigError : one line naming the file or ``--set`` and the key at fault.
+    """
+    raw: dict[str, Any] = dict(base or {})
+    source = "config"
+    for f in files or []:
+        path = Path(f)
+        raw = _merge(raw, _read_yaml(path))
+        source = str(path)
+    for text in overrides or []:
+        keys, value = parse_override(text)
+        _apply_override(raw, keys, value)
+        if overrides:
+            source = "--set" if not files else f"{source} / --set"
+    return build_config(raw, source)
+
+
+def config_to_dict(cfg: Config) -> dict[str, Any]:
+    """The configuration as plain data (for logs and reports)."""
+    return cfg.model_dump(mode="json")

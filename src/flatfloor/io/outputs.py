@@ -1,0 +1,86 @@
+"""Output files of a run, each written to a temporary name and renamed when complete."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from flatfloor.analysis.result import SimResult
+from flatfloor.errors import FlatfloorError
+
+STATE_COLUMNS = ("x", "y", "theta", "vx", "vy", "omega", "wheel_speed")
+
+
+def prepare_out_dir(path: str | Path) -> Path:
+    """Create the output folder (and parents); a one-line error if it cannot be written."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
+        probe.close()
+    except OSError as e:
+        raise FlatfloorError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    return out
+
+
+def atomic_write(path: Path, write: Callable[[IO[str]], None]) -> None:
+    """Write a text file through ``write(f)`` to a temporary name, then rename it."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: Path, data: Any) -> None:
+    atomic_write(path, lambda f: (json.dump(data, f, indent=2, allow_nan=False), f.write("\n")))
+
+
+def timeseries_columns(n_thrusters: int) -> list[str]:
+    """The header of ``timeseries.csv``."""
+    return [
+        "t",
+        *STATE_COLUMNS,
+        *(f"ref_{c}" for c in STATE_COLUMNS[:6]),
+        *(f"est_{c}" for c in STATE_COLUMNS),
+        *(f"meas_{c}" for c in STATE_COLUMNS),
+        "tau",
+        *(f"f{i}" for i in range(n_thrusters)),
+    ]
+
+
+def timeseries_table(result: SimResult) -> np.ndarray:
+    """The rows of ``timeseries.csv``, shape (M, columns)."""
+    return np.column_stack(
+        (result.t, result.x, result.x_ref[:, :6], result.x_est, result.y, result.u)
+    )
+
+
+def write_timeseries(path: Path, result: SimResult) -> None:
+    """One row per controller tick; values in SI units, ``repr``-exact floats."""
+    header = ",".join(timeseries_columns(result.n_thrusters))
+    table = timeseries_table(result)
+
+    def write(f: IO[str]) -> None:
+        f.write(header + "\n")
+        for row in table:
+            f.write(",".join(repr(float(v)) for v in row) + "\n")
+
+    atomic_write(path, write)
+
+
+def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a ``timeseries.csv`` back as columns."""
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {name: data[:, i] for i, name in enumerate(header)}

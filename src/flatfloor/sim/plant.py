@@ -1,0 +1,135 @@
+"""The truth plant node: the platform on the floor, integrated at 1 kHz or finer."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flatfloor.io.config import Config
+from flatfloor.model.platform import NX, Platform
+from flatfloor.runtime.messages import Message, PlatformState, ThrusterCommand, WheelCommand
+from flatfloor.runtime.node import Node, Port, seconds_to_ns
+from flatfloor.sim.actuators import ValveBank
+from flatfloor.sim.floor import FloorMap
+from flatfloor.sim.kernel import advance, contact_points
+
+
+@dataclass
+class PlantStats:
+    """What the actuators delivered so far (truth, for metrics)."""
+
+    impulse_Ns: float = 0.0
+    valve_open_s: float = 0.0
+    wheel_saturated_s: float = 0.0
+
+
+class Plant(Node):
+    """Truth plant: RK4 at ``dt`` with the last commands held between ticks.
+
+    Inputs ``thrusters`` (:class:`ThrusterCommand`, ``/cmd/thrusters``) and ``wheel``
+    (:class:`WheelCommand`, ``/cmd/wheel``); a missing command means valves closed and no
+    torque. Output ``state`` (:class:`PlatformState`, ``/truth/state``): ``step(t)``
+    integrates over [t, t + period) and publishes the state at t + period.
+
+    Parameters
+    ----------
+    platform : the truth platform (``plant:`` config; model errors already applied)
+    floor : the height map
+    x0 : ndarray, shape (7,) — initial state
+    period_ns : node period [ns]; a whole number of physics steps
+    dt : physics step [s] (1 kHz or finer)
+    contact : "pads" (three pads) or "single" (one contact at the centre, as the paper)
+    valves : the valve model
+    wheel_friction : (viscous [N m s/rad], Coulomb [N m])
+    """
+
+    name = "plant"
+    inputs = {
+        "thrusters": Port("/cmd/thrusters", ThrusterCommand, optional=True),
+        "wheel": Port("/cmd/wheel", WheelCommand, optional=True),
+    }
+    outputs = {"state": Port("/truth/state", PlatformState)}
+
+    def __init__(
+        self,
+        platform: Platform,
+        floor: FloorMap,
+        x0: NDArray[np.float64],
+        period_ns: int,
+        dt: float = 0.001,
+        contact: str = "pads",
+        valves: ValveBank | None = None,
+        wheel_friction: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        self.platform = platform
+        self.floor = floor
+        self.x0 = np.array(x0, dtype=float).reshape(NX)
+        self.dt = dt
+        self.dt_ns = seconds_to_ns(dt)
+        if period_ns % self.dt_ns:
+            raise ValueError(f"plant period {period_ns} ns is not a multiple of dt {dt} s")
+        self.period_ns = period_ns
+        self.steps = period_ns // self.dt_ns
+        self.valves = valves or ValveBank(platform.n_thrusters)
+        self.friction = wheel_friction
+        self._pads = contact_points(platform, contact)
+        self._floor_args = floor.kernel_args()
+        self._u = np.zeros((self.steps, platform.nu))
+        self.reset(0)
+
+    @classmethod
+    def from_config(cls, cfg: Config, floor: FloorMap, period_ns: int) -> Plant:
+        """The plant of a run's configuration, starting at ``scenario.initial_state``."""
+        p = cfg.plant
+        delay = p.valve_delay if isinstance(p.valve_delay, tuple) else (p.valve_delay,) * 2
+        platform = Platform.from_config(p)
+        valves = ValveBank(
+            platform.n_thrusters,
+            seconds_to_ns(delay[0]),
+            seconds_to_ns(delay[1]),
+            p.failed_thrusters,
+            p.stuck_open_thrusters,
+        )
+        return cls(
+            platform,
+            floor,
+            np.array(cfg.scenario.initial_state),
+            period_ns,
+            cfg.sim.dt,
+            cfg.floor.contact,
+            valves,
+            (p.wheel_friction_viscous, p.wheel_friction_coulomb),
+        )
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self.x = self.x0.copy()
+        self.valves.reset()
+        self.stats = PlantStats()
+        return {"state": PlatformState(t_ns, self.x.copy())}
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        cmd = inputs.get("thrusters")
+        wheel = inputs.get("wheel")
+        on = (
+            np.asarray(cmd.on, dtype=bool)
+            if isinstance(cmd, ThrusterCommand)
+            else np.zeros(self.platform.n_thrusters, dtype=bool)
+        )
+        profile = self.valves.open_profile(t_ns, on, self.steps, self.dt_ns)
+        u = self._u
+        u[:, 0] = wheel.torque if isinstance(wheel, WheelCommand) else 0.0
+        np.multiply(profile, self.platform.forces, out=u[:, 1:])
+        p = self.platform
+        self.x, saturated = advance(
+            self.x, u, self.dt, p.mass, p.inertia, p.wheel_inertia, p.wrench_matrix,
+            p.wheel_torque_limit, p.wheel_speed_limit, self.friction[0], self.friction[1],
+            self._pads, *self._floor_args,
+        )
+        open_steps = profile.sum(axis=0)
+        self.stats.valve_open_s += float(open_steps.sum()) * self.dt
+        self.stats.impulse_Ns += float(open_steps @ p.forces) * self.dt
+        self.stats.wheel_saturated_s += saturated * self.dt
+        return {"state": PlatformState(t_ns + self.period_ns, self.x.copy())}

@@ -1,0 +1,143 @@
+"""Sensor nodes: motion capture (with latency and dropouts) and the wheel encoder.
+
+Noise as in the paper: additive white Gaussian noise on (x, y), (ẋ, ẏ) and θ̇; for the
+orientation a noise angle δ ~ N(0, σ_angle) is turned into the unit quaternion of a rotation
+about z and multiplied onto the true orientation, so the measured heading stays on the circle.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flatfloor.io.config import SensorsConfig
+from flatfloor.runtime.messages import Message, MocapPose, PlatformState, WheelEncoder
+from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
+
+
+def yaw_quaternion(theta: float) -> NDArray[np.float64]:
+    """Unit quaternion (w, x, y, z) of a rotation by ``theta`` [rad] about z."""
+    return np.array([math.cos(0.5 * theta), 0.0, 0.0, math.sin(0.5 * theta)])
+
+
+def quaternion_multiply(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Hamilton product a ⊗ b of quaternions (w, x, y, z)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def quaternion_yaw(q: NDArray[np.float64]) -> float:
+    """Heading [rad] in [−π, π) of a unit quaternion (w, x, y, z) (rotation about z)."""
+    w, x, y, z = q
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return yaw if yaw < math.pi else -math.pi
+
+
+class MotionCapture(Node):
+    """Motion capture: noisy pose and twist at ``rate``, delivered ``latency`` later.
+
+    Input ``state`` (:class:`PlatformState`, ``/truth/state``); output ``pose``
+    (:class:`MocapPose`, ``/mocap/pose``), stamped with the time the sample was taken. A
+    dropped sample is never delivered; between deliveries the topic keeps the last sample.
+
+    Parameters
+    ----------
+    cfg : the ``sensors:`` section (σ, rate, latency, dropout probability)
+    rng : the random generator this sensor owns
+    """
+
+    name = "mocap"
+    inputs = {"state": Port("/truth/state", PlatformState)}
+    outputs = {"pose": Port("/mocap/pose", MocapPose)}
+
+    def __init__(self, cfg: SensorsConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.period_ns = period_from_rate(cfg.rate)
+        self.latency_ns = seconds_to_ns(cfg.latency)
+        self._seed_state = rng.bit_generator.state
+        self.rng = rng
+        self.dropped = 0
+        self._queue: deque[tuple[int, MocapPose]] = deque()
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self.rng.bit_generator.state = self._seed_state
+        self._queue.clear()
+        self.dropped = 0
+        return {}
+
+    def measure(self, state: PlatformState) -> MocapPose:
+        """One noisy sample of the true state (draws from the rng)."""
+        c = self.cfg
+        x = state.x
+        n = self.rng.standard_normal(6)
+        delta = math.radians(c.sigma_angle_deg) * n[2]
+        q = quaternion_multiply(yaw_quaternion(float(x[2])), yaw_quaternion(delta))
+        return MocapPose(
+            stamp_ns=state.stamp_ns,
+            position=x[0:2] + c.sigma_position * n[0:2],
+            orientation=q,
+            theta=quaternion_yaw(q),
+            velocity=x[3:5] + c.sigma_velocity * n[3:5],
+            angular_velocity=float(x[5] + c.sigma_angular_velocity * n[5]),
+        )
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        state = inputs.get("state")
+        if isinstance(state, PlatformState):
+            sample = self.measure(state)
+            if self.cfg.dropout_probability > 0 and (
+                self.rng.random() < self.cfg.dropout_probability
+            ):
+                self.dropped += 1
+            else:
+                self._queue.append((state.stamp_ns + self.latency_ns, sample))
+        out: MocapPose | None = None
+        while self._queue and self._queue[0][0] <= t_ns:
+            out = self._queue.popleft()[1]
+        return {"pose": out} if out is not None else {}
+
+
+class WheelEncoderSensor(Node):
+    """Wheel encoder: the wheel speed plus white noise, at the motion-capture rate.
+
+    Input ``state`` (``/truth/state``); output ``speed`` (:class:`WheelEncoder`,
+    ``/wheel/encoder``).
+    """
+
+    name = "wheel_encoder"
+    inputs = {"state": Port("/truth/state", PlatformState)}
+    outputs = {"speed": Port("/wheel/encoder", WheelEncoder)}
+
+    def __init__(self, cfg: SensorsConfig, rng: np.random.Generator) -> None:
+        self.sigma = cfg.sigma_wheel
+        self.period_ns = period_from_rate(cfg.rate)
+        self._seed_state = rng.bit_generator.state
+        self.rng = rng
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self.rng.bit_generator.state = self._seed_state
+        return {}
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        state = inputs.get("state")
+        if not isinstance(state, PlatformState):
+            return {}
+        noise = self.sigma * self.rng.standard_normal()
+        return {"speed": WheelEncoder(state.stamp_ns, float(state.x[6] + noise))}
+
+
+def sensor_rngs(seed: int, count: int = 2) -> list[np.random.Generator]:
+    """Independent generators for the sensors, derived from the run's seed."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
