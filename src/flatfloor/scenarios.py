@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from flatfloor.analysis.result import SimResult
 from flatfloor.io.config import Config
 from flatfloor.model.platform import Platform
 from flatfloor.runtime.node import Executor, period_from_rate, seconds_to_ns
+
+if TYPE_CHECKING:
+    from flatfloor.sim.floor import FloorMap
 
 SCENARIOS = ("coast",)
 DEFAULT_DURATION_S = {"coast": 60.0}
@@ -46,15 +49,13 @@ def ballistic_reference(x0: np.ndarray, t: np.ndarray) -> np.ndarray:
     return ref
 
 
-def run_coast(cfg: Config) -> RunOutcome:
+def run_coast(cfg: Config, floor: FloorMap) -> RunOutcome:
     """Run the ``coast`` scenario in one process, lock-step."""
     from flatfloor.runtime.recorder import Recorder
-    from flatfloor.sim.floor import load_floor
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
 
     wall0 = time.perf_counter()
-    floor = load_floor(cfg.floor)
     duration = scenario_duration("coast", cfg)
     out_period = period_from_rate(cfg.controller.rate)
     mocap_rng, wheel_rng = sensor_rngs(cfg.seed)
@@ -100,9 +101,12 @@ def check_start_on_floor(cfg: Config) -> None:
         )
 
 
-def run_scenario(name: str, cfg: Config) -> RunOutcome:
-    """Run a scenario by name."""
+def run_scenario(name: str, cfg: Config, floor: FloorMap | None = None) -> RunOutcome:
+    """Run a scenario by name (``floor`` defaults to the one ``cfg.floor`` names)."""
+    from flatfloor.sim.floor import load_floor
+
     check_start_on_floor(cfg)
+    floor = load_floor(cfg.floor) if floor is None else floor
     if name == "coast":
-        return run_coast(cfg)
+        return run_coast(cfg, floor)
     raise ValueError(f"unknown scenario {name!r}")

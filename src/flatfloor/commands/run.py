@@ -9,7 +9,8 @@ from flatfloor.io.config import load_config
 
 def run_run(args: argparse.Namespace) -> int:
     from flatfloor.io.outputs import prepare_out_dir, write_json, write_timeseries
-    from flatfloor.scenarios import run_scenario
+    from flatfloor.scenarios import check_start_on_floor, run_scenario
+    from flatfloor.sim.floor import load_floor
 
     overrides = list(args.set or [])
     if args.floor is not None:
@@ -17,8 +18,10 @@ def run_run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     cfg = load_config(args.config or [], overrides)
+    check_start_on_floor(cfg)
+    floor = load_floor(cfg.floor)
     out = prepare_out_dir(args.out)
-    outcome = run_scenario(args.scenario, cfg)
+    outcome = run_scenario(args.scenario, cfg, floor)
     write_timeseries(out / "timeseries.csv", outcome.result)
     write_json(out / "metrics.json", outcome.metrics)
     m = outcome.metrics

@@ -55,6 +55,9 @@ MAX_KNOTS = 10001
 DEFECT_TOLERANCE = 1e-8
 """Largest collocation defect (max norm, state units) a returned plan may have."""
 
+_FAST_MAX_ITERATIONS = 100
+"""Iterations the fast (Mehrotra) solver gets before the robust one takes over."""
+
 _EXACT_GUESS = 1e-9
 """A warm start whose rigidly moved states match the new end states to this (state units)
 is treated as an exact guess (primal–dual warm start)."""
@@ -197,6 +200,11 @@ def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
     }
     if kind == "fast":
         opts["mehrotra_algorithm"] = "yes"
+        # Mehrotra's steps are not globalised: give up early and let the robust solver
+        # finish; its restoration phase must not inherit Mehrotra's settings (IPOPT 3.14
+        # crashes in the restoration phase's search direction when it does)
+        opts["resto.mehrotra_algorithm"] = "no"
+        opts["max_iter"] = min(cfg.max_iterations, _FAST_MAX_ITERATIONS)
     elif kind == "warm":
         opts.update(
             warm_start_init_point="yes",

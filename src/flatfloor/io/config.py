@@ -149,6 +149,27 @@ class ControllerConfig(Section):
     q: list[NonNegative] | None = Field(None, description="diagonal of Q; default Bryson")
     r: list[NonNegative] | None = Field(None, description="diagonal of R; default Bryson")
     qf: list[NonNegative] | None = Field(None, description="diagonal of Q_f; default Q")
+    # Bryson's rule (used where q / r are not given): Q_ii = 1 / max_error_i², R_jj = 1 /
+    # max_input_j². See flatfloor.control.tvlqr for why these values.
+    max_position_error: Positive = Field(
+        0.01, description="Bryson: acceptable x, y error [m]"
+    )
+    max_heading_error_deg: Positive = Field(1.0, description="Bryson: acceptable θ error [deg]")
+    max_velocity_error: Positive = Field(
+        0.01, description="Bryson: acceptable ẋ, ẏ error [m/s]"
+    )
+    max_angular_rate_error_deg: Positive = Field(
+        1.0, description="Bryson: acceptable θ̇ error [deg/s]"
+    )
+    max_wheel_speed_error: Positive = Field(
+        31.4, description="Bryson: acceptable wheel speed error [rad/s] (half the limit)"
+    )
+    max_thrust: Positive | None = Field(
+        None, description="Bryson: per-thruster force scale [N]; default its thrust"
+    )
+    max_wheel_torque: Positive | None = Field(
+        None, description="Bryson: wheel torque scale [N m]; default the torque limit"
+    )
 
 
 class PlannerConfig(Section):
@@ -167,7 +188,33 @@ class ModulatorConfig(Section):
 
 
 class ObserverConfig(Section):
+    """The state observer. The process-noise keys are one-sigma values of disturbances held
+    constant over each controller period (see :mod:`flatfloor.control.observer`)."""
+
     type: str = "flatfloor.control.observer:KalmanFilter"
+    accel_noise: NonNegative = Field(
+        0.01, description="unmodelled world-frame acceleration, e.g. floor slope [m/s^2]"
+    )
+    angular_accel_noise: NonNegative = Field(
+        0.001, description="unmodelled angular acceleration of the body [rad/s^2]"
+    )
+    thruster_force_error: NonNegative = Field(
+        0.05, description="force error of an open thruster, relative to its commanded force"
+    )
+    wheel_torque_noise: NonNegative = Field(
+        0.005, description="wheel torque error: friction, motor constant [N m]"
+    )
+    gate_probability: Annotated[float, Field(strict=True, gt=0, lt=1)] = Field(
+        1e-6, description="chance that the chi-square gate rejects a good measurement"
+    )
+    history: Positive = Field(
+        1.0, description="oldest measurement age (latency) that can still be fused [s]"
+    )
+    max_rejections: Annotated[int, Field(strict=True, ge=0)] = Field(
+        10,
+        description="re-initialise from the measurements after this many consecutive "
+        "finite ones are gated out (0: never)",
+    )
 
 
 class ScenarioConfig(Section):

@@ -58,6 +58,9 @@ class ValveBank:
         A valve that changes state at time τ is in its new state for every step starting at or
         after τ.
         """
+        if not self._events and np.array_equal(command, self._commanded):
+            steady = self._open & ~self.failed | self.stuck_open
+            return np.broadcast_to(steady, (steps, self.n))
         changed = np.flatnonzero(command != self._commanded)
         for i in changed:
             on = bool(command[i])

@@ -57,7 +57,7 @@ def wheel_torque(
     return tau, friction, saturated
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def floor_wrench(
     px: float,
     py: float,

@@ -122,13 +122,13 @@ class Plant(Node):
         u = self._u
         u[:, 0] = wheel.torque if isinstance(wheel, WheelCommand) else 0.0
         np.multiply(profile, self.platform.forces, out=u[:, 1:])
+        open_steps = profile.sum(axis=0)
         p = self.platform
         self.x, saturated = advance(
             self.x, u, self.dt, p.mass, p.inertia, p.wheel_inertia, p.wrench_matrix,
             p.wheel_torque_limit, p.wheel_speed_limit, self.friction[0], self.friction[1],
             self._pads, *self._floor_args,
         )
-        open_steps = profile.sum(axis=0)
         self.stats.valve_open_s += float(open_steps.sum()) * self.dt
         self.stats.impulse_Ns += float(open_steps @ p.forces) * self.dt
         self.stats.wheel_saturated_s += saturated * self.dt

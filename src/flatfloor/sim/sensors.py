@@ -26,8 +26,8 @@ def yaw_quaternion(theta: float) -> NDArray[np.float64]:
 
 def quaternion_multiply(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Hamilton product a ⊗ b of quaternions (w, x, y, z)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
+    aw, ax, ay, az = (float(v) for v in a)
+    bw, bx, by, bz = (float(v) for v in b)
     return np.array(
         [
             aw * bw - ax * bx - ay * by - az * bz,
@@ -66,6 +66,7 @@ class MotionCapture(Node):
         self.cfg = cfg
         self.period_ns = period_from_rate(cfg.rate)
         self.latency_ns = seconds_to_ns(cfg.latency)
+        self._sigma_angle = math.radians(cfg.sigma_angle_deg)
         self._seed_state = rng.bit_generator.state
         self.rng = rng
         self.dropped = 0
@@ -82,7 +83,7 @@ class MotionCapture(Node):
         c = self.cfg
         x = state.x
         n = self.rng.standard_normal(6)
-        delta = math.radians(c.sigma_angle_deg) * n[2]
+        delta = self._sigma_angle * float(n[2])
         q = quaternion_multiply(yaw_quaternion(float(x[2])), yaw_quaternion(delta))
         return MocapPose(
             stamp_ns=state.stamp_ns,
@@ -90,7 +91,7 @@ class MotionCapture(Node):
             orientation=q,
             theta=quaternion_yaw(q),
             velocity=x[3:5] + c.sigma_velocity * n[3:5],
-            angular_velocity=float(x[5] + c.sigma_angular_velocity * n[5]),
+            angular_velocity=float(x[5]) + c.sigma_angular_velocity * float(n[5]),
         )
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:

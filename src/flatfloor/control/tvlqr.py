@@ -1,0 +1,354 @@
+"""Time-varying LQR about a planned trajectory of the relaxed model (DESIGN §4).
+
+The relaxed model treats every thruster as a continuous force (possibly negative: the
+allocation, :mod:`flatfloor.control.allocation`, turns a negative request on one thruster into
+a positive one on thrusters that give the same wrench). The controller runs at a fixed period
+h and holds its output over the period, so it is designed on the exact zero-order-hold
+discretisation of the linearisation about the plan:
+
+- at each controller tick t_k = t0 + k h (k = 0 … M−1, M = ⌈duration / h⌉) the Jacobians
+  A(t_k), B(t_k) of the one dynamics definition (:func:`flatfloor.model.dynamics.jacobians`)
+  at (x_ref(t_k), u_ref(t_k));
+- A_d = e^{A h}, B_d = ∫_0^h e^{A s} ds B, both read off the augmented exponential
+  exp([[A, B], [0, 0]] h);
+- the discrete Riccati recursion backwards from P_M = Q_f::
+
+      K_k = (R + B_dᵀ P_{k+1} B_d)⁻¹ B_dᵀ P_{k+1} A_d
+      P_k = Q + A_dᵀ P_{k+1} (A_d − B_d K_k)
+
+The control law is ``u = u_ref(t) − K_k · (x̂ ⊖ x_ref(t))`` with ⊖ the state difference whose
+heading is wrapped (:func:`flatfloor.model.se2.diff`) and K_k the gain of the tick at or before
+t. After the plan (t ≥ t_M) the controller regulates to the final state with the
+infinite-horizon discrete LQR about it (:func:`scipy.linalg.solve_discrete_are`); its
+input there is the hover input (zero for a rest state, else u_ref(tf)). By default the
+terminal weight Q_f is that LQR's cost-to-go, so the gains run smoothly into the hold.
+
+Weights (Bryson's rule, ``controller:`` config)
+-----------------------------------------------
+Q_ii = 1 / (largest acceptable error of state i)², R_jj = 1 / (largest input j)². Defaults:
+
+======================  ===========  ========================================================
+state / input           max          why
+======================  ===========  ========================================================
+x, y                    1 cm         the paper's flat-floor error is 3.3 cm; we aim well below
+θ                       1°           the paper's is 4.5°; the wheel gives fine torque cheaply
+ẋ, ẏ                    1 cm/s       same time scale as the position (1 s)
+θ̇                       1 °/s        same time scale as the heading (1 s)
+ω_w                     31.4 rad/s   half the 62.8 rad/s speed limit: the wheel's speed costs
+                                     (almost) nothing, only enough to bleed its momentum off
+                                     with the thrusters before it saturates
+τ                       1.44 N m     the wheel torque limit
+f_i                     f̄_i (10 N)   the thrust of a thruster
+======================  ===========  ========================================================
+
+With these the translational loop has a bandwidth of about 2 rad/s: the ~2 N force of a 10⁻³
+floor slope leaves a steady error of about 2 mm, and a position error of 1 cm asks for ~10 N
+(half a thruster pair), so the binary thrusters are not driven to chatter by millimetre-level
+estimation noise. The heading is held mostly by the wheel (cheap, continuous torque).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from flatfloor.control.trajectory import Trajectory
+from flatfloor.io.config import ControllerConfig
+from flatfloor.model.dynamics import jacobians
+from flatfloor.model.platform import NX, Platform
+from flatfloor.model.se2 import diff
+
+Array = NDArray[np.float64]
+
+_TICK_TOLERANCE = 1e-6
+"""Fraction of a period by which a time may fall short of a tick and still count as that tick
+(so that t = 0.3 s, stored as 0.29999999999999999, selects tick 3 at 10 Hz)."""
+
+_REST_TOLERANCE = 1e-9
+"""Largest body velocity [m/s, rad/s] of a state that counts as at rest."""
+
+
+@dataclass(frozen=True)
+class LqrWeights:
+    """Diagonal LQR weights.
+
+    Attributes
+    ----------
+    q : ndarray, shape (7,) — state weights [1/m², 1/m², 1/rad², 1/(m/s)², …, 1/(rad/s)²]
+    r : ndarray, shape (nu,) — input weights [1/(N m)², 1/N², …]
+    qf : ndarray, shape (7,), or None — terminal weights; None: the hold LQR's cost-to-go
+    """
+
+    q: Array
+    r: Array
+    qf: Array | None
+
+
+def lqr_weights(platform: Platform, cfg: ControllerConfig) -> LqrWeights:
+    """Q, R and Q_f of a controller config: the given diagonals, else Bryson's rule.
+
+    Raises
+    ------
+    ValueError : a given diagonal has the wrong length, or R has a zero entry (R must be
+        positive definite).
+    """
+    max_thrust = (
+        np.full(platform.n_thrusters, cfg.max_thrust)
+        if cfg.max_thrust is not None
+        else np.asarray(platform.forces, dtype=float)
+    )
+    max_torque = (
+        cfg.max_wheel_torque if cfg.max_wheel_torque is not None else platform.wheel_torque_limit
+    )
+    pos, vel = cfg.max_position_error, cfg.max_velocity_error
+    ang, rate = math.radians(cfg.max_heading_error_deg), math.radians(
+        cfg.max_angular_rate_error_deg
+    )
+    bryson_q = 1.0 / np.array([pos, pos, ang, vel, vel, rate, cfg.max_wheel_speed_error]) ** 2
+    bryson_r = 1.0 / np.concatenate(([max_torque], max_thrust)) ** 2
+
+    def diagonal(value: list[float] | None, default: Array | None, n: int, key: str) -> Array:
+        if value is None:
+            return default  # type: ignore[return-value]
+        if len(value) != n:
+            raise ValueError(f"controller.{key}: expected {n} values, got {len(value)}")
+        return np.array(value, dtype=float)
+
+    q = diagonal(cfg.q, bryson_q, NX, "q")
+    r = diagonal(cfg.r, bryson_r, platform.nu, "r")
+    if np.any(r <= 0):
+        raise ValueError("controller.r: every entry must be positive (R must be invertible)")
+    qf = diagonal(cfg.qf, None, NX, "qf") if cfg.qf is not None else None
+    return LqrWeights(q=q, r=r, qf=qf)
+
+
+def discretise(
+    a: ArrayLike, b: ArrayLike, period_s: float
+) -> tuple[Array, Array]:
+    """Exact zero-order-hold discretisation of ẋ = A x + B u over ``period_s``.
+
+    A_d = e^{A h} and B_d = ∫_0^h e^{A s} ds B from the exponential of the augmented matrix
+    [[A, B], [0, 0]] h.
+
+    Parameters
+    ----------
+    a : shape (..., n, n); b : shape (..., n, m) — one system or a stack of them
+    period_s : h [s]
+
+    Returns
+    -------
+    (A_d, B_d) with the shapes of (a, b).
+
+    The platform's A is nilpotent (positions integrate velocities, velocities depend on the
+    heading only), so the augmented matrix is too and its exponential series ends after a few
+    terms: it is then summed exactly, which is ~30 times faster than
+    :func:`scipy.linalg.expm` on a stack. Any other matrix goes to :func:`scipy.linalg.expm`.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n, m = a.shape[-1], b.shape[-1]
+    aug = np.zeros((*a.shape[:-2], n + m, n + m))
+    aug[..., :n, :n] = a * period_s
+    aug[..., :n, n:] = b * period_s
+    out = _nilpotent_expm(aug)
+    if out is None:
+        out = scipy.linalg.expm(aug)
+    return out[..., :n, :n], out[..., :n, n:]
+
+
+def _nilpotent_expm(m: Array) -> Array | None:
+    """exp(m) by its power series if m is (exactly, in floating point) nilpotent, else None."""
+    size = m.shape[-1]
+    out = np.broadcast_to(np.eye(size), m.shape).copy()
+    term = m
+    for k in range(1, size + 1):
+        if not term.any():
+            return out
+        out += term
+        term = (term @ m) / (k + 1)
+    return out if not term.any() else None
+
+
+def _gain(a: Array, b: Array, p: Array, r: Array) -> Array:
+    """(R + Bᵀ P B)⁻¹ Bᵀ P A, shape (m, n)."""
+    pb = p @ b
+    return np.linalg.solve(r + b.T @ pb, pb.T @ a)
+
+
+def riccati_backward(
+    a_d: Array, b_d: Array, q: Array, r: Array, p_final: Array
+) -> tuple[Array, Array]:
+    """The discrete Riccati recursion backwards over a stack of systems.
+
+    Parameters
+    ----------
+    a_d : shape (M, n, n); b_d : shape (M, n, m) — the discrete system of each step
+    q : shape (n, n); r : shape (m, m) — stage weights
+    p_final : shape (n, n) — terminal weight P_M
+
+    Returns
+    -------
+    gains : shape (M, m, n) — K_k
+    p0 : shape (n, n) — P_0, the cost-to-go at the first step
+    """
+    steps = a_d.shape[0]
+    gains = np.empty((steps, b_d.shape[2], a_d.shape[1]))
+    p = np.array(p_final, dtype=float)
+    for k in range(steps - 1, -1, -1):
+        a, b = a_d[k], b_d[k]
+        pa = p @ a
+        pb = p @ b
+        kk = np.linalg.solve(r + b.T @ pb, pb.T @ a)
+        p = q + a.T @ pa - (a.T @ pb) @ kk
+        p = 0.5 * (p + p.T)
+        gains[k] = kk
+    return gains, p
+
+
+def is_rest(x: ArrayLike) -> bool:
+    """True when the body's velocities (ẋ, ẏ, θ̇) of state x are zero (the wheel may spin)."""
+    v = np.asarray(x, dtype=float)[3:6]
+    return bool(np.all(np.abs(v) <= _REST_TOLERANCE))
+
+
+class TVLQR:
+    """A time-varying LQR tracking a planned trajectory (build it with :func:`tvlqr`).
+
+    Attributes
+    ----------
+    trajectory : the plan tracked
+    platform : the model the gains were designed for
+    period_s : controller period h [s]
+    times : ndarray, shape (M,) — controller ticks t_k = t0 + k h [s]
+    gains : ndarray, shape (M, nu, 7) — K_k, applied on [t_k, t_k + h)
+    weights : the Q, R, Q_f used
+    hold_state : ndarray, shape (7,) — the final state regulated to after the plan
+    hold_input : ndarray, shape (nu,) — the input there (zero for a rest state)
+    hold_gain : ndarray, shape (nu, 7) — the infinite-horizon gain about the hold state
+    hold_cost : ndarray, shape (7, 7) — its cost-to-go (the default Q_f)
+    """
+
+    def __init__(
+        self,
+        trajectory: Trajectory,
+        platform: Platform,
+        period_s: float,
+        times: Array,
+        gains: Array,
+        weights: LqrWeights,
+        hold_state: Array,
+        hold_input: Array,
+        hold_gain: Array,
+        hold_cost: Array,
+    ) -> None:
+        self.trajectory = trajectory
+        self.platform = platform
+        self.period_s = float(period_s)
+        self.times = times
+        self.gains = gains
+        self.weights = weights
+        self.hold_state = hold_state
+        self.hold_input = hold_input
+        self.hold_gain = hold_gain
+        self.hold_cost = hold_cost
+        for arr in (times, gains, hold_state, hold_input, hold_gain, hold_cost):
+            arr.setflags(write=False)
+        self._t0 = float(times[0])
+        self._m = int(times.size)
+
+    def tick(self, t: float) -> int:
+        """Index of the gain applied at time t: the tick at or before t, clamped to 0 before
+        the plan; M (``len(times)``) after the last tick's period (the hold)."""
+        k = math.floor((t - self._t0) / self.period_s + _TICK_TOLERANCE)
+        return min(max(k, 0), self._m)
+
+    def reference(self, t: float) -> tuple[Array, Array, Array]:
+        """(x_ref, u_ref, K) used at time t: shapes (7,), (nu,), (nu, 7)."""
+        k = self.tick(t)
+        if k >= self._m:
+            return self.hold_state, self.hold_input, self.hold_gain
+        return self.trajectory.state(t), self.trajectory.input(t), self.gains[k]
+
+    def step(self, t: float, x_hat: ArrayLike) -> Array:
+        """The relaxed-model control to hold over [t, t + h).
+
+        Parameters
+        ----------
+        t : time [s]
+        x_hat : shape (7,) — state estimate [x, y, θ, ẋ, ẏ, θ̇, ω_w]
+            [m, m, rad, m/s, m/s, rad/s, rad/s]
+
+        Returns
+        -------
+        ndarray, shape (nu,) — u = u_ref(t) − K(t)·(x̂ ⊖ x_ref(t)) = [τ, f_0 … f_{n-1}]
+        [N m, N …]; thruster forces may be negative or above their thrust (the allocation
+        and the modulator deal with that).
+        """
+        x_ref, u_ref, k = self.reference(t)
+        return u_ref - k @ diff(x_hat, x_ref)
+
+    def reset(self) -> None:
+        """No state: the controller is a pure function of (t, x̂). Present for the node API."""
+
+
+def tvlqr(
+    trajectory: Trajectory,
+    platform: Platform,
+    cfg: ControllerConfig | None = None,
+    period_s: float | None = None,
+) -> TVLQR:
+    """Design the time-varying LQR about a plan.
+
+    Parameters
+    ----------
+    trajectory : the plan (relaxed model: continuous thrusters)
+    platform : the controller's model of the platform
+    cfg : ``controller:`` settings (Q, R, Q_f diagonals or Bryson maxima); default
+        :class:`ControllerConfig()`
+    period_s : controller period h [s]; default 1 / ``cfg.rate``
+
+    Returns
+    -------
+    TVLQR — gains at every tick t0 + k h, k = 0 … ⌈duration / h⌉ − 1.
+
+    Raises
+    ------
+    ValueError : the trajectory's input size is not the platform's, a weight diagonal has
+        the wrong length, or the period is not positive.
+    """
+    cfg = cfg if cfg is not None else ControllerConfig()
+    h = float(period_s) if period_s is not None else 1.0 / cfg.rate
+    if not h > 0 or not math.isfinite(h):
+        raise ValueError(f"the controller period must be positive, got {period_s!r}")
+    if trajectory.nu != platform.nu:
+        raise ValueError(
+            f"the trajectory has {trajectory.nu} inputs, the platform {platform.nu}"
+        )
+    w = lqr_weights(platform, cfg)
+    q, r = np.diag(w.q), np.diag(w.r)
+
+    # the hold about the final state: infinite-horizon discrete LQR
+    x_f = np.array(trajectory.x[-1], dtype=float)
+    u_f = np.zeros(platform.nu) if is_rest(x_f) else np.array(trajectory.u[-1], dtype=float)
+    a_f, b_f = discretise(*jacobians(x_f, u_f, platform), h)
+    p_hold = scipy.linalg.solve_discrete_are(a_f, b_f, q, r)
+    p_hold = 0.5 * (p_hold + p_hold.T)
+    k_hold = _gain(a_f, b_f, p_hold, r)
+
+    # linearise and discretise at every tick, then the recursion backwards
+    m = max(1, math.ceil(trajectory.duration / h - _TICK_TOLERANCE))
+    times = trajectory.t0 + h * np.arange(m)
+    xs = trajectory.state(times)
+    us = trajectory.input(times)
+    a_c = np.empty((m, NX, NX))
+    b_c = np.empty((m, NX, platform.nu))
+    for k in range(m):
+        a_c[k], b_c[k] = jacobians(xs[k], us[k], platform)
+    a_d, b_d = discretise(a_c, b_c, h)
+    p_final = np.diag(w.qf) if w.qf is not None else p_hold
+    gains, _ = riccati_backward(a_d, b_d, q, r, p_final)
+    return TVLQR(trajectory, platform, h, times, gains, w, x_f, u_f, k_hold, p_hold)

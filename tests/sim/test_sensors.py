@@ -1,0 +1,103 @@
+"""Sensor noise statistics, orientation noise on the circle, latency and dropouts."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flatfloor.io.config import load_config
+from flatfloor.model.se2 import wrap
+from flatfloor.runtime.messages import PlatformState
+from flatfloor.runtime.node import check_node, seconds_to_ns
+from flatfloor.sim.sensors import (
+    MotionCapture,
+    WheelEncoderSensor,
+    quaternion_multiply,
+    quaternion_yaw,
+    sensor_rngs,
+    yaw_quaternion,
+)
+
+CFG = load_config()
+N = 100_000
+
+
+def test_noise_standard_deviations_match_sigma():
+    s = CFG.sensors
+    mocap = MotionCapture(s, np.random.default_rng(0))
+    truth = np.array([0.3, -1.2, 0.4, 0.05, -0.02, 0.01, 5.0])
+    msg = PlatformState(0, truth)
+    samples = np.array([mocap.measure(msg).as_vector() for _ in range(N)])
+    err = samples - truth[:6]
+    err[:, 2] = wrap(err[:, 2])
+    sigmas = [
+        s.sigma_position, s.sigma_position, math.radians(s.sigma_angle_deg),
+        s.sigma_velocity, s.sigma_velocity, s.sigma_angular_velocity,
+    ]
+    for i, sigma in enumerate(sigmas):
+        assert np.std(err[:, i]) == pytest.approx(sigma, rel=0.03), i
+        assert abs(np.mean(err[:, i])) < 4 * sigma / math.sqrt(N)
+    enc = WheelEncoderSensor(s, np.random.default_rng(1))
+    speeds = np.array([enc.step(0, {"state": msg})["speed"].speed for _ in range(N)])
+    assert np.std(speeds - 5.0) == pytest.approx(s.sigma_wheel, rel=0.03)
+
+
+@pytest.mark.parametrize("theta", [math.pi - 1e-3, -math.pi + 1e-3, math.pi])
+def test_orientation_noise_wraps_across_pi(theta):
+    cfg = load_config(overrides=["sensors.sigma_angle_deg=2.0"]).sensors
+    mocap = MotionCapture(cfg, np.random.default_rng(2))
+    msg = PlatformState(0, np.array([0, 0, theta, 0, 0, 0, 0]))
+    meas = np.array([mocap.measure(msg).theta for _ in range(20_000)])
+    assert np.all(meas >= -math.pi) and np.all(meas < math.pi)
+    err = wrap(meas - theta)
+    assert np.std(err) == pytest.approx(math.radians(2.0), rel=0.03)
+    assert np.max(np.abs(err)) < math.radians(12)
+    # both sides of ±π are reached
+    assert np.any(meas > 3.0) and np.any(meas < -3.0)
+
+
+def test_quaternion_product_composes_rotations():
+    q = quaternion_multiply(yaw_quaternion(2.5), yaw_quaternion(1.0))
+    assert quaternion_yaw(q) == pytest.approx(wrap(3.5))
+    assert np.linalg.norm(q) == pytest.approx(1.0)
+
+
+def test_latency_delivers_samples_late_with_their_stamp():
+    cfg = load_config(overrides=["sensors.latency=0.25", "sensors.rate=10"]).sensors
+    mocap = MotionCapture(cfg, np.random.default_rng(0))
+    mocap.reset(0)
+    period = mocap.period_ns
+    delivered = []
+    for k in range(10):
+        t = k * period
+        out = mocap.step(t, {"state": PlatformState(t, np.zeros(7))})
+        delivered.append(out["pose"].stamp_ns if out else None)
+    # a sample taken at t arrives at the first tick at or after t + 0.25 s
+    assert delivered[:3] == [None, None, None]
+    assert delivered[3] == 0
+    assert delivered[9] == 6 * period
+
+
+def test_dropouts_lose_samples_at_the_configured_rate():
+    cfg = load_config(overrides=["sensors.dropout_probability=0.2"]).sensors
+    mocap = MotionCapture(cfg, np.random.default_rng(4))
+    mocap.reset(0)
+    got = 0
+    for k in range(20_000):
+        t = k * mocap.period_ns
+        got += bool(mocap.step(t, {"state": PlatformState(t, np.zeros(7))}))
+    assert mocap.dropped + got == 20_000
+    assert mocap.dropped / 20_000 == pytest.approx(0.2, abs=0.01)
+
+
+def test_sensors_are_seeded_conforming_nodes():
+    state = {"state": PlatformState(0, np.ones(7))}
+    a, b = sensor_rngs(7)
+    check_node(MotionCapture(CFG.sensors, a), state)
+    check_node(WheelEncoderSensor(CFG.sensors, b), state)
+    m1 = MotionCapture(CFG.sensors, sensor_rngs(7)[0])
+    m2 = MotionCapture(CFG.sensors, sensor_rngs(7)[0])
+    assert m1.measure(state["state"]).as_vector().tolist() == (
+        m2.measure(state["state"]).as_vector().tolist()
+    )
+    assert seconds_to_ns(0.1) == m1.period_ns
