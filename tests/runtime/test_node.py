@@ -57,9 +57,17 @@ def test_multi_rate_lock_step_on_integer_clock():
         assert v == pytest.approx(t // fast.period_ns + 1)
 
 
+def test_periods_without_a_common_tick_are_refused():
+    ex = Executor()
+    ex.add(Counter("a", 1_000_003))
+    ex.add(Counter("b", 1_000_000))
+    with pytest.raises(WiringError, match="share no tick"):
+        ex.reset()
+
+
 def test_wiring_errors():
     ex = Executor()
-    ex.add(Counter("a", 10, topic_in="/nobody"))
+    ex.add(Counter("a", 10_000, topic_in="/nobody"))
     with pytest.raises(WiringError, match="a.inp: nobody publishes /nobody"):
         ex.reset()
     ex = Executor()
@@ -77,10 +85,10 @@ def test_wiring_errors():
 
 def test_remap_connects_ports_to_other_topics():
     ex = Executor()
-    src = ex.add(Counter("src", 5))
-    dst = ex.add(Counter("dst", 5, topic_in="/elsewhere"), remap={"inp": "/src"})
+    src = ex.add(Counter("src", 5000))
+    dst = ex.add(Counter("dst", 5000, topic_in="/elsewhere"), remap={"inp": "/src"})
     ex.reset()
-    ex.run(20)
+    ex.run(20000)
     assert src.n == 4 and dst.seen[-1][1] == 4.0
 
 
