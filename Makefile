@@ -12,7 +12,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/flatfloor run coast --floor default --out out/demo
+	$(BIN)/flatfloor run circle --floor default --out out/demo
+	@echo "demo outputs: out/demo (metrics.json, timeseries.csv, figures/)"
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -117,8 +117,8 @@ def test_plans_meet_their_constraints_and_bounds(x_init, x_final, duration) -> N
     check_plan(res, x_init, x_final)
 
 
-def test_wheel_and_speed_bounds_are_active_when_needed() -> None:
-    """A wheel spun up to near its limit and a fast traverse reach the bounds but stay in."""
+def test_speed_bound_is_active_when_needed() -> None:
+    """A traverse that needs nearly the speed bound reaches it but stays within."""
     cfg = PlannerConfig(max_speed=0.06)
     planner = Planner(P, cfg)
     res = planner.plan(at(-1.5), at(1.5), 60.0)
@@ -283,8 +283,10 @@ def test_borderline_requests_pass_the_checks() -> None:
     a, _, _ = PLANNER._authority
     PLANNER.check_request(at(0.0), at(0.0, vx=0.9 * a * 2.0), 2.0)
     PLANNER.check_request(at(2.04), at(-2.04, 4.14), 60.0)
-    res = PLANNER.plan(at(0.0), at(0.9 * a * 3.0**2 / 4.0), 3.0)  # 90 % of the rest-to-rest reach
-    check_plan(res, at(0.0), at(0.9 * a * 9.0 / 4.0))
+    # rest to rest along the body's best direction (45°), 90 % of the reach a T²/4
+    d = 0.9 * a * 4.0**2 / 4.0 / math.sqrt(2.0)
+    res = PLANNER.plan(at(0.0), at(d, d), 4.0)
+    check_plan(res, at(0.0), at(d, d))
 
 
 def test_solver_failure_reports_status_and_cause() -> None:

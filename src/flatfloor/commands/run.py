@@ -24,9 +24,13 @@ def run_run(args: argparse.Namespace) -> int:
     outcome = run_scenario(args.scenario, cfg, floor)
     write_timeseries(out / "timeseries.csv", outcome.result)
     write_json(out / "metrics.json", outcome.metrics)
+    from flatfloor.analysis.figures import save_figures
+
+    save_figures(outcome.result, out / "figures", cfg.plant.wheel_speed_limit)
     m = outcome.metrics
     summary = ", ".join(
         f"{k} {m[k]:.4g}" for k in ("e_xy_m", "e_theta_deg", "wall_time_s") if m[k] is not None
     )
-    print(f"{args.scenario}: {summary}; wrote {out}/metrics.json, {out}/timeseries.csv")
+    print(f"{args.scenario}: {summary}")
+    print(f"wrote {out}/metrics.json, {out}/timeseries.csv, {out}/figures/*.png")
     return 0

@@ -19,7 +19,18 @@ states between knots (cubic Hermite) can exceed a state bound by O(Δt²) where 
 Solved with IPOPT through CasADi, exact Hessian, SX graph expanded. The NLP of a given knot
 count is built once per (platform, R, solver settings) and kept in a module cache; x_init,
 x_final and all bounds are solver inputs and Δt is a parameter, so a re-plan never rebuilds.
-The initial and final states are fixed variables (IPOPT removes them).
+The initial and final states are fixed variables (IPOPT removes them). IPOPT's bound
+relaxation is off: a returned plan never uses a negative thrust, not even −1e-8 N.
+
+Solver strategy (each a separate IPOPT instance on the same NLP):
+
+1. a primal–dual warm start (Mehrotra, warm-start initial point) when the request comes with
+   the :class:`PlanResult` of the same NLP — one iteration for consecutive circle segments,
+   a few for a nudged target;
+2. otherwise, or if that fails within a few iterations, Mehrotra's predictor–corrector from
+   the guess (the problem is a QP but for the heading's rotation of the body-fixed thrust, and
+   Mehrotra needs ~14 iterations where IPOPT's default needs ~18);
+3. if that fails, IPOPT's default globalised algorithm, whose status is then reported.
 
 The heading is planned the shortest way: ``x_final[2]`` is replaced by the angle equal to it
 modulo 2π that lies within π of ``x_init[2]``.
@@ -28,6 +39,7 @@ modulo 2π that lies within π of ``x_init[2]``.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -46,8 +58,9 @@ from flatfloor.model.se2 import wrap
 Array = NDArray[np.float64]
 
 MIN_KNOT_SPACING_S = 1e-4
-"""Finest knot spacing Δt [s] accepted: below it the collocation defects are dominated by
-rounding (Δt·f ≈ 1e-16 relative to the state) and IPOPT cannot resolve the problem."""
+"""Finest knot spacing Δt [s] accepted. Finer knots bring the Δt-scaled terms of the defects
+(Δt·F/m ≲ 1e-7 m/s per knot at full thrust) down to the rounding level of the states, where
+IPOPT's tolerances can no longer be met reliably (and no controller runs that fast)."""
 
 MAX_KNOTS = 10001
 """Largest knot count accepted (the NLP grows linearly; 10⁴ knots is already ~160 k variables)."""
@@ -58,9 +71,8 @@ DEFECT_TOLERANCE = 1e-8
 _FAST_MAX_ITERATIONS = 100
 """Iterations the fast (Mehrotra) solver gets before the robust one takes over."""
 
-_EXACT_GUESS = 1e-9
-"""A warm start whose rigidly moved states match the new end states to this (state units)
-is treated as an exact guess (primal–dual warm start)."""
+_WARM_MAX_ITERATIONS = 30
+"""Iterations a primal–dual warm start gets before a cold start from its states takes over."""
 
 # IPOPT return statuses that give a usable plan (checked against DEFECT_TOLERANCE too)
 _OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -124,7 +136,7 @@ class PlanResult:
         """JSON data of DESIGN §7: t, x, u (and dx), cost, solve_time_s, iterations, status."""
         return self.trajectory.to_json(self.meta())
 
-    def save(self, path: str) -> None:
+    def save(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`to_json` atomically to ``path``."""
         write_json_atomic(path, self.to_json())
 
@@ -140,7 +152,7 @@ class _Nlp:
       rotation of the body thrust; about 25 % fewer iterations than the default on it),
     - ``robust``: IPOPT's default globalised (line-search) algorithm, the fall-back when the
       fast one does not converge,
-    - ``warm``: primal–dual warm start from a near-exact guess (small initial barrier).
+    - ``warm``: Mehrotra from a previous optimum, primal and dual (IPOPT's warm start).
     """
 
     n: int
@@ -198,23 +210,23 @@ def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
         "bound_relax_factor": 0.0,
         "honor_original_bounds": "yes",
     }
-    if kind == "fast":
+    if kind in ("fast", "warm"):
         opts["mehrotra_algorithm"] = "yes"
         # Mehrotra's steps are not globalised: give up early and let the robust solver
         # finish; its restoration phase must not inherit Mehrotra's settings (IPOPT 3.14
         # crashes in the restoration phase's search direction when it does)
         opts["resto.mehrotra_algorithm"] = "no"
         opts["max_iter"] = min(cfg.max_iterations, _FAST_MAX_ITERATIONS)
-    elif kind == "warm":
+    if kind == "warm":
         opts.update(
             warm_start_init_point="yes",
-            mu_init=1e-7,
             warm_start_bound_push=1e-9,
             warm_start_bound_frac=1e-9,
             warm_start_slack_bound_push=1e-9,
             warm_start_slack_bound_frac=1e-9,
             warm_start_mult_bound_push=1e-9,
         )
+        opts["max_iter"] = min(cfg.max_iterations, _WARM_MAX_ITERATIONS)
     return opts
 
 
@@ -579,7 +591,6 @@ class Planner:
             tp = prev.t0 + prev.duration * np.linspace(0.0, 1.0, n)
             x0 = _se2_align(prev.state(tp), xi)
             u0 = prev.input(tp)
-            mismatch = max(float(np.max(np.abs(x0[0] - xi))), float(np.max(np.abs(x0[-1] - xf))))
             # spread what is left of the end mismatch linearly over the knots
             s = np.linspace(0.0, 1.0, n)[:, None]
             x0 = x0 + (1.0 - s) * (xi - x0[0]) + s * (xf - x0[-1])
@@ -588,10 +599,12 @@ class Planner:
                 and warm_start._duals is not None
                 and warm_start.trajectory.n_knots == n
                 and abs(prev.duration - t) <= 1e-9 * t
-                and mismatch <= _EXACT_GUESS
             ):
-                # the previous plan, moved rigidly, already solves this request (a
-                # symmetric next segment): a primal–dual warm start finishes in ~1 iteration
+                # same NLP: start from the previous optimum, multipliers included (the
+                # defect multipliers rotated with the states). One iteration when the request
+                # is the previous one moved rigidly (consecutive circle segments), a few for
+                # a small change of the target; if it struggles, a cold start from the same
+                # states takes over.
                 lam_x, lam_g = warm_start._duals
                 args["lam_x0"] = lam_x
                 args["lam_g0"] = _rotate_lam_g(lam_g, n, xi[2] - prev.x[0, 2])
@@ -675,13 +688,15 @@ class Planner:
         pts = np.asarray(states, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != NX:
             raise PlanningError(f"waypoints: expected shape (M, 7), got {pts.shape}")
+        n_given = len(pts)
         if closed:
             pts = np.vstack((pts, pts[:1]))
         m = len(pts) - 1
         if m < 1:
             raise PlanningError("waypoints: need at least 2 states (or 1 with closed=True)")
-        durations = np.broadcast_to(np.asarray(segment_duration, dtype=float), (m,)) \
-            if np.ndim(segment_duration) == 0 else np.asarray(segment_duration, dtype=float)
+        durations = np.asarray(segment_duration, dtype=float).reshape(-1)
+        if durations.size == 1:
+            durations = np.full(m, durations[0])
         if durations.shape != (m,):
             raise PlanningError(
                 f"waypoints: {durations.size} segment durations for {m} segments"
@@ -697,8 +712,8 @@ class Planner:
                     warm_start=prev, t0=t0,
                 )
             except PlanningError as e:
-                raise PlanningError(f"segment {i + 1} of {m} (to waypoint {i + 1}): {e}") \
-                    from None
+                to = (i + 1) % n_given
+                raise PlanningError(f"segment {i + 1} of {m} (to waypoint {to}): {e}") from None
             results.append(res)
             prev = res
             x_start = res.trajectory.x[-1]

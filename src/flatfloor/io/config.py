@@ -185,6 +185,14 @@ class ModulatorConfig(Section):
     type: str = "sigma_delta"
     min_on: NonNegative = 0.1
     min_off: NonNegative = 0.2
+    # PWPF (type "pwpf"): first-order filter K_m/(τ_m s + 1) on the normalised error
+    # (request/f̄ − valve), Schmitt trigger on at pwpf_on, off at pwpf_off
+    pwpf_gain: Positive = Field(4.0, description="PWPF filter gain K_m")
+    pwpf_time_constant: Positive = Field(0.5, description="PWPF filter time constant τ_m [s]")
+    pwpf_on: Positive = Field(0.4, description="PWPF Schmitt trigger on threshold")
+    pwpf_off: NonNegative = Field(0.1, description="PWPF Schmitt trigger off threshold")
+    # PWM (type "pwm"): duty cycle request/f̄ over a fixed window, on at the window's start
+    pwm_window: Positive = Field(1.0, description="PWM window [s]")
 
 
 class ObserverConfig(Section):
@@ -218,12 +226,24 @@ class ObserverConfig(Section):
 
 
 class ScenarioConfig(Section):
-    initial_state: State7 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    duration: Positive | None = Field(None, description="run length [s]; default per scenario")
-    segment_duration: Positive = 5.0
-    radius: Positive = 0.5
-    center: Vec2 = (0.5, 2.0)
-    states: Annotated[int, Field(strict=True, ge=2)] = 40
+    """Scenario parameters (DESIGN §5); each scenario reads the keys it needs."""
+
+    initial_state: State7 = Field(
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), description="coast: the release state"
+    )
+    duration: Positive | None = Field(
+        None, description="run length [s]; default: the scenario's planned duration"
+    )
+    segment_duration: Positive = Field(5.0, description="circle: time per segment [s]")
+    radius: Positive = Field(0.5, description="circle: radius [m]")
+    center: Vec2 = Field((0.5, 2.0), description="circle: centre [m]")
+    states: Annotated[int, Field(strict=True, ge=3)] = Field(
+        40, description="circle: states on the lap (semicircle: the first half of them)"
+    )
+    line_from: Vec2 = Field((0.0, 1.5), description="line: start at rest [m]")
+    line_to: Vec2 = Field((2.0, 1.5), description="line: end at rest [m]")
+    line_duration: Positive = Field(60.0, description="line: planned move [s]")
+    hold: NonNegative = Field(20.0, description="line: hold at the end [s]")
 
 
 class SimConfig(Section):

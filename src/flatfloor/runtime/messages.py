@@ -9,7 +9,8 @@ message                      ROS 2 counterpart                      default topi
 :class:`MocapPose`           geometry_msgs/PoseStamped + Twist      ``/mocap/pose``
 :class:`WheelEncoder`        std_msgs/Float64 (stamped)             ``/wheel/encoder``
 :class:`StateEstimate`       nav_msgs/Odometry with covariance      ``/observer/estimate``
-:class:`ReferenceState`      trajectory point (x, u)                ``/planner/reference``
+:class:`PlannedTrajectory`   trajectory knots (x, u, ẋ)              ``/planner/trajectory``
+:class:`ReferenceState`      trajectory point (x, u)                ``/controller/reference``
 :class:`ControlRequest`      continuous wrench request              ``/controller/request``
 :class:`ThrusterCommand`     thruster command array (bool[])        ``/cmd/thrusters``
 :class:`WheelCommand`        wheel torque command                   ``/cmd/wheel``
@@ -106,3 +107,13 @@ class WheelCommand(Message):
     """Motor torque on the reaction wheel [N m]."""
 
     torque: float
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedTrajectory(Message):
+    """A planned trajectory's knots: t (N,) [s], x (N, 7), u (N, 1 + n), dx = ẋ (N, 7)."""
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    u: NDArray[np.float64]
+    dx: NDArray[np.float64]

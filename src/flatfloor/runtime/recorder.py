@@ -25,7 +25,7 @@ ALL_PORTS: dict[str, Port] = {
     "mocap": Port("/mocap/pose", MocapPose),
     "encoder": Port("/wheel/encoder", WheelEncoder),
     "estimate": Port("/observer/estimate", StateEstimate),
-    "reference": Port("/planner/reference", ReferenceState),
+    "reference": Port("/controller/reference", ReferenceState),
     "thrusters": Port("/cmd/thrusters", ThrusterCommand),
     "wheel": Port("/cmd/wheel", WheelCommand),
 }

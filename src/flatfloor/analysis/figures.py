@@ -1,0 +1,175 @@
+"""The paper's figures of a run. Plots only observe a :class:`SimResult`: each ``plot_*``
+draws on the given axes (or new ones) and returns them; nothing here steps a simulation or
+calls ``plt.show()``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from flatfloor.analysis.result import SimResult
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+
+def _axes(ax: Axes | None, figsize: tuple[float, float] = (6, 4)) -> Axes:
+    if ax is not None:
+        return ax
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize, layout="constrained").add_subplot()
+
+
+def plot_ground_track(result: SimResult, ax: Axes | None = None, radius: float = 0.35) -> Axes:
+    """Ground track (x, y) of the truth, the estimate and the reference [m]."""
+    ax = _axes(ax, (6, 6))
+    if np.isfinite(result.x_ref[:, 0]).any():
+        ax.plot(result.x_ref[:, 0], result.x_ref[:, 1], "k--", lw=1.2, label="reference")
+    ax.plot(result.x[:, 0], result.x[:, 1], color="C0", lw=1.5, label="truth")
+    if np.isfinite(result.x_est[:, 0]).any():
+        ax.plot(result.x_est[:, 0], result.x_est[:, 1], color="C1", lw=0.8, alpha=0.8,
+                label="estimate")
+    ax.plot(result.x[0, 0], result.x[0, 1], "o", color="C0", ms=5)
+    # heading arrows every tenth of the run
+    step = max(1, len(result.t) // 12)
+    k = np.arange(0, len(result.t), step)
+    ax.quiver(result.x[k, 0], result.x[k, 1], np.cos(result.x[k, 2]), np.sin(result.x[k, 2]),
+              color="C0", width=0.004, scale=18, alpha=0.7)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("ground track")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return ax
+
+
+def _series(
+    axes: np.ndarray, result: SimResult, idx: tuple[int, ...], labels: tuple[str, ...],
+    scales: tuple[float, ...],
+) -> None:
+    for ax, i, label, scale in zip(axes, idx, labels, scales, strict=True):
+        if np.isfinite(result.x_ref[:, i]).any():
+            ax.plot(result.t, scale * result.x_ref[:, i], "k--", lw=1.0, label="reference")
+        ax.plot(result.t, scale * result.x[:, i], color="C0", lw=1.2, label="truth")
+        if np.isfinite(result.x_est[:, i]).any():
+            ax.plot(result.t, scale * result.x_est[:, i], color="C1", lw=0.7, alpha=0.8,
+                    label="estimate")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+
+
+def plot_coordinates(result: SimResult, fig: Figure | None = None) -> Figure:
+    """x, y [m] and θ [deg] (unwrapped) against time, with the reference."""
+    from matplotlib.figure import Figure
+
+    fig = fig or Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    _series(axes, _unwrapped(result), (0, 1, 2), ("x [m]", "y [m]", "θ [deg]"),
+            (1.0, 1.0, 180 / np.pi))
+    return fig
+
+
+def _unwrapped(result: SimResult) -> SimResult:
+    x = result.x.copy()
+    ref = result.x_ref.copy()
+    est = result.x_est.copy()
+    x[:, 2] = np.unwrap(x[:, 2])
+    ok = np.isfinite(ref[:, 2])
+    if ok.any():
+        ref[ok, 2] = np.unwrap(ref[ok, 2])
+        # put the reference on the truth's branch
+        ref[:, 2] += 2 * np.pi * np.round((x[ok, 2][0] - ref[ok, 2][0]) / (2 * np.pi))
+    ok = np.isfinite(est[:, 2])
+    if ok.any():
+        est[ok, 2] = np.unwrap(est[ok, 2])
+        est[:, 2] += 2 * np.pi * np.round((x[ok, 2][0] - est[ok, 2][0]) / (2 * np.pi))
+    return SimResult(result.t, x, ref, est, result.y, result.u, result.meta)
+
+
+def plot_velocities(result: SimResult, fig: Figure | None = None) -> Figure:
+    """ẋ, ẏ [m/s] and θ̇ [deg/s] against time, with the reference."""
+    from matplotlib.figure import Figure
+
+    fig = fig or Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    _series(axes, result, (3, 4, 5), ("ẋ [m/s]", "ẏ [m/s]", "θ̇ [deg/s]"),
+            (1.0, 1.0, 180 / np.pi))
+    return fig
+
+
+def plot_wheel(result: SimResult, fig: Figure | None = None, speed_limit: float | None = None
+               ) -> Figure:
+    """Wheel torque command [N m] and wheel speed (truth, raw encoder, estimate) [rad/s]."""
+    from matplotlib.figure import Figure
+
+    fig = fig or Figure(figsize=(8, 5), layout="constrained")
+    ax_t, ax_w = fig.subplots(2, 1, sharex=True)
+    ax_t.step(result.t, result.u[:, 0], where="post", color="C2", lw=1.0)
+    ax_t.set_ylabel("τ [N m]")
+    ax_t.grid(True, alpha=0.3)
+    ax_t.set_title("reaction wheel")
+    ax_w.plot(result.t, result.y[:, 6], ".", color="C7", ms=2, label="encoder (raw)")
+    if np.isfinite(result.x_est[:, 6]).any():
+        ax_w.plot(result.t, result.x_est[:, 6], color="C1", lw=1.0, label="estimate")
+    ax_w.plot(result.t, result.x[:, 6], color="C0", lw=1.0, label="truth")
+    if speed_limit is not None:
+        for s in (-speed_limit, speed_limit):
+            ax_w.axhline(s, color="r", ls=":", lw=1.0)
+    ax_w.set_ylabel("ω_w [rad/s]")
+    ax_w.set_xlabel("t [s]")
+    ax_w.grid(True, alpha=0.3)
+    ax_w.legend(loc="best", fontsize=8)
+    return fig
+
+
+def plot_thrusters(result: SimResult, ax: Axes | None = None) -> Axes:
+    """Raster of the valve commands: one row per thruster, a bar while it is commanded open."""
+    ax = _axes(ax, (8, 3.5))
+    n = result.n_thrusters
+    h = np.median(np.diff(result.t)) if len(result.t) > 1 else 0.1
+    for i in range(n):
+        on = result.u[:, 1 + i] > 0.5
+        starts = result.t[on]
+        ax.broken_barh([(s, h) for s in starts], (i - 0.4, 0.8), facecolors=f"C{i % 10}")
+    ax.set_yticks(range(n), [f"f{i}" for i in range(n)])
+    ax.set_ylim(-0.6, n - 0.4)
+    ax.set_xlim(result.t[0], result.t[-1] + h)
+    ax.set_xlabel("t [s]")
+    ax.set_title("thruster firings")
+    ax.grid(True, axis="x", alpha=0.3)
+    return ax
+
+
+def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = None
+                 ) -> list[Path]:
+    """Write the run's figures as PNG into ``out_dir`` (created); return their paths."""
+    import os
+    import tempfile
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figs: dict[str, Figure] = {
+        "ground_track": plot_ground_track(result).figure,
+        "coordinates": plot_coordinates(result),
+        "velocities": plot_velocities(result),
+        "wheel": plot_wheel(result, speed_limit=speed_limit),
+        "thrusters": plot_thrusters(result).figure,
+    }
+    paths = []
+    for name, fig in figs.items():
+        path = out_dir / f"{name}.png"
+        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".png")
+        os.close(fd)
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+        paths.append(path)
+    return paths

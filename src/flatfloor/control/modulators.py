@@ -1,0 +1,270 @@
+"""Modulators: continuous thruster force requests → on/off valve commands (DESIGN §4).
+
+A modulator runs once per controller period h: it takes the force each thruster should give
+over the coming period and returns which valves to open for that period (the command is held
+for the whole period). Every modulator honours the valves' minimum on and minimum off times
+(``modulator.min_on``, ``modulator.min_off``, in seconds; at 10 Hz the defaults 0.1 s / 0.2 s
+are 1 and 2 periods): a valve that opened less than ``min_on`` ago stays open, one that closed
+less than ``min_off`` ago stays closed. Requests are clipped to [0, f̄] first (a thruster
+cannot pull, and asking for more than f̄ means "always on").
+
+- :class:`SigmaDelta` (``"sigma_delta"``, the paper's): per thruster, the accumulated impulse
+  error e (requested − delivered, [N s]); each period e += f_request h, the valve opens when
+  e ≥ f̄ h / 2 (half a pulse), and e −= f̄ h for a period spent open. Without a minimum-off
+  constraint the delivered impulse stays within half a pulse of the requested one forever.
+- :class:`PWPF` (``"pwpf"``): pulse-width pulse-frequency modulation, a first-order filter
+  K_m / (τ_m s + 1) on the normalised error (request / f̄ − valve), sampled each period, and a
+  Schmitt trigger (on above ``pwpf_on``, off below ``pwpf_off``). It has a dead zone below
+  a request of about ``pwpf_on / pwpf_gain`` · f̄.
+- :class:`PWM` (``"pwm"``): duty cycle request / f̄ over a fixed window of ``pwm_window``
+  seconds, sampled at the window's start, on first then off; the on time is rounded to whole
+  periods and to what the minimum on/off times allow.
+
+The wheel torque is not modulated (it is continuous).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from flatfloor.errors import ConfigError
+from flatfloor.io.config import ModulatorConfig
+
+Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+_TIME_TOLERANCE = 1e-6
+"""Fraction of a period by which a duration may fall short of a limit and still meet it
+(so that 0.3 − 0.2 = 0.09999999999999998 s counts as the 0.1 s minimum on time)."""
+
+
+class Modulator:
+    """Base of every modulator: clipping, minimum on/off times, the shared signature.
+
+    Parameters
+    ----------
+    forces : array_like, shape (n,) — thrust f̄ of each thruster when open [N]
+    period_s : controller period h [s]: each command is held this long
+    cfg : ``modulator:`` settings; default :class:`ModulatorConfig()`
+
+    Attributes
+    ----------
+    on : ndarray, shape (n,), bool — the valve commands of the current period
+    """
+
+    def __init__(
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig | None = None
+    ) -> None:
+        self.forces = np.array(forces, dtype=float).reshape(-1)
+        if np.any(self.forces <= 0) or not np.all(np.isfinite(self.forces)):
+            raise ValueError("every thruster force must be positive and finite")
+        if not period_s > 0 or not math.isfinite(period_s):
+            raise ValueError(f"the period must be positive, got {period_s!r}")
+        self.forces.setflags(write=False)
+        self.n = self.forces.size
+        self.period_s = float(period_s)
+        self.cfg = cfg if cfg is not None else ModulatorConfig()
+        self.min_on = float(self.cfg.min_on)
+        self.min_off = float(self.cfg.min_off)
+        self._eps = _TIME_TOLERANCE * self.period_s
+        self.on = np.zeros(self.n, dtype=bool)
+        self._since = np.full(self.n, -math.inf)  # time of each valve's last switch [s]
+        self.reset()
+
+    def reset(self) -> None:
+        """All valves closed, long enough ago that any may open at once; state cleared."""
+        self.on[:] = False
+        self._since[:] = -math.inf
+
+    def step(self, t: float, f_request: ArrayLike) -> BoolArray:
+        """Valve commands for the period [t, t + h).
+
+        Parameters
+        ----------
+        t : time of the controller tick [s] (non-decreasing between calls)
+        f_request : shape (n,) — force each thruster should give over the period [N]
+
+        Returns
+        -------
+        ndarray, shape (n,), bool — True: valve open for the period.
+        """
+        f = np.asarray(f_request, dtype=float)
+        if f.shape != (self.n,):
+            raise ValueError(f"f_request must have shape ({self.n},), got {f.shape}")
+        f = np.minimum(np.maximum(np.nan_to_num(f, nan=0.0), 0.0), self.forces)
+        want = self._want(t, f)
+        cmd = self._constrain(t, want)
+        self._delivered(t, f, cmd)
+        return cmd.copy()
+
+    # ------------------------------------------------------------------ hooks
+
+    def _want(self, t: float, f: Array) -> BoolArray:
+        """The modulator's wish for the period, before the minimum on/off times.
+
+        ``f`` is the request clipped to [0, f̄]."""
+        raise NotImplementedError
+
+    def _delivered(self, t: float, f: Array, cmd: BoolArray) -> None:
+        """Update the modulator's state with the command actually sent."""
+
+    # ------------------------------------------------------------------ valve limits
+
+    def _constrain(self, t: float, want: BoolArray) -> BoolArray:
+        held = t - self._since
+        must_stay_on = self.on & (held < self.min_on - self._eps)
+        must_stay_off = ~self.on & (held < self.min_off - self._eps)
+        cmd = (want | must_stay_on) & ~must_stay_off
+        switched = cmd != self.on
+        self._since[switched] = t
+        self.on[:] = cmd
+        return cmd
+
+
+class SigmaDelta(Modulator):
+    """Σ∆ modulation: fire when the accumulated impulse error reaches half a pulse.
+
+    Attributes
+    ----------
+    error : ndarray, shape (n,) — requested − delivered impulse so far [N s]
+    """
+
+    def reset(self) -> None:
+        super().reset()
+        self.error = np.zeros(self.n)
+        self._pending = np.zeros(self.n)
+
+    def _want(self, t: float, f: Array) -> BoolArray:
+        self._pending = self.error + f * self.period_s
+        return self._pending >= 0.5 * self.forces * self.period_s
+
+    def _delivered(self, t: float, f: Array, cmd: BoolArray) -> None:
+        self.error = self._pending - np.where(cmd, self.forces * self.period_s, 0.0)
+
+
+class PWPF(Modulator):
+    """Pulse-width pulse-frequency modulation: first-order filter and Schmitt trigger.
+
+    The filter state v obeys τ_m v̇ = K_m (d − c) − v with d = request / f̄ and c the valve;
+    over one period (d and c held) it is advanced exactly. The valve opens when v ≥ U_on and
+    closes when v ≤ U_off; a request of f̄ or more keeps it open.
+
+    Raises
+    ------
+    ConfigError : ``pwpf_off`` is not below ``pwpf_on``.
+    """
+
+    def __init__(
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig | None = None
+    ) -> None:
+        super().__init__(forces, period_s, cfg)
+        c = self.cfg
+        if not c.pwpf_off < c.pwpf_on:
+            raise ConfigError(
+                f"modulator.pwpf_off ({c.pwpf_off:g}) must be below modulator.pwpf_on "
+                f"({c.pwpf_on:g})"
+            )
+        self.gain = float(c.pwpf_gain)
+        self.decay = math.exp(-self.period_s / float(c.pwpf_time_constant))
+        self.u_on = float(c.pwpf_on)
+        self.u_off = float(c.pwpf_off)
+
+    def reset(self) -> None:
+        super().reset()
+        self.filter = np.zeros(self.n)
+
+    def _want(self, t: float, f: Array) -> BoolArray:
+        d = f / self.forces
+        target = self.gain * (d - self.on)  # error against the valve of the last period
+        self.filter = target + (self.filter - target) * self.decay
+        want = np.where(self.on, self.filter > self.u_off, self.filter >= self.u_on)
+        return want | (d >= 1.0)
+
+
+class PWM(Modulator):
+    """Pulse-width modulation over a fixed window.
+
+    At the start of each window of N = round(``pwm_window`` / h) periods the duty
+    d = request / f̄ is sampled and the valve is opened for the first round(d N) periods,
+    rounded further so that a pulse is at least ``min_on`` long and a gap within the window at
+    least ``min_off`` long.
+    """
+
+    def __init__(
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig | None = None
+    ) -> None:
+        super().__init__(forces, period_s, cfg)
+        self.window_periods = max(1, round(float(self.cfg.pwm_window) / self.period_s))
+        self.min_on_periods = math.ceil(self.min_on / self.period_s - _TIME_TOLERANCE)
+        self.min_off_periods = math.ceil(self.min_off / self.period_s - _TIME_TOLERANCE)
+
+    def reset(self) -> None:
+        super().reset()
+        self._window_start = -math.inf
+        self._on_periods = np.zeros(self.n, dtype=int)
+
+    def _periods_on(self, d: Array) -> NDArray[np.int_]:
+        n = self.window_periods
+        exact = d * n
+        k = np.rint(exact).astype(int)
+        lo_on, lo_off = self.min_on_periods, self.min_off_periods
+        # a pulse shorter than min_on: none, or min_on, whichever is nearer
+        short = (k > 0) & (k < lo_on)
+        k = np.where(short, np.where(exact >= 0.5 * lo_on, lo_on, 0), k)
+        # a gap shorter than min_off: none (always on), or min_off, whichever is nearer
+        gap = n - k
+        narrow = (gap > 0) & (gap < lo_off)
+        k = np.where(narrow, np.where(n - exact <= 0.5 * lo_off, n, n - lo_off), k)
+        return np.clip(k, 0, n)
+
+    def _want(self, t: float, f: Array) -> BoolArray:
+        window = self.window_periods * self.period_s
+        if t >= self._window_start + window - self._eps:
+            self._window_start = t
+            self._on_periods = self._periods_on(f / self.forces)
+        elapsed = round((t - self._window_start) / self.period_s)
+        return elapsed < self._on_periods
+
+
+MODULATORS: dict[str, type[Modulator]] = {
+    "sigma_delta": SigmaDelta,
+    "pwpf": PWPF,
+    "pwm": PWM,
+}
+"""The built-in modulators by their ``modulator.type`` name."""
+
+
+def make_modulator(cfg: ModulatorConfig, forces: ArrayLike, period_s: float) -> Modulator:
+    """The modulator named by ``cfg.type``.
+
+    Parameters
+    ----------
+    cfg : ``modulator:`` settings; ``type`` is ``"sigma_delta"``, ``"pwpf"``, ``"pwm"`` or
+        ``"package.module:Class"`` for a :class:`Modulator` subclass of your own
+    forces : shape (n,) — thrust of each thruster [N]
+    period_s : controller period [s]
+
+    Raises
+    ------
+    ConfigError : an unknown type (the message names ``modulator.type``).
+    """
+    kind = cfg.type
+    cls: type[Modulator] | None = MODULATORS.get(kind)
+    if cls is None and ":" in kind:
+        module, _, name = kind.partition(":")
+        try:
+            found = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError, ValueError):
+            found = None
+        if isinstance(found, type) and issubclass(found, Modulator):
+            cls = found
+    if cls is None:
+        raise ConfigError(
+            f"modulator.type: unknown modulator {kind!r} (expected one of "
+            f"{', '.join(MODULATORS)}, or 'package.module:Class' naming a Modulator)"
+        )
+    return cls(forces, period_s, cfg)

@@ -1,0 +1,241 @@
+"""The tracker's nodes: observer, planner, controller and modulator (the paper's Figure 3).
+
+Each wraps one algorithm (:mod:`~flatfloor.control.observer`, :mod:`~flatfloor.control.planner`,
+:mod:`~flatfloor.control.tvlqr`, :mod:`~flatfloor.control.modulators`) and talks only through
+topics. Nothing here imports the simulator's truth.
+
+Data flow within a controller tick t: the observer fuses the latest measurement with the
+commands sent at the previous tick → the controller computes the continuous request of the
+relaxed model about the planned trajectory → the modulator allocates it to the thrusters and
+turns it into valve commands held until the next tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flatfloor.control.trajectory import Trajectory
+from flatfloor.model.platform import Platform
+from flatfloor.runtime.messages import (
+    ControlRequest,
+    Message,
+    MocapPose,
+    PlannedTrajectory,
+    ReferenceState,
+    StateEstimate,
+    ThrusterCommand,
+    WheelCommand,
+    WheelEncoder,
+)
+from flatfloor.runtime.node import NS_PER_S, Node, Port
+
+
+def trajectory_message(stamp_ns: int, traj: Trajectory) -> PlannedTrajectory:
+    return PlannedTrajectory(stamp_ns, traj.t, traj.x, traj.u, traj.dx)
+
+
+def message_trajectory(msg: PlannedTrajectory) -> Trajectory:
+    return Trajectory(msg.t, msg.x, msg.u, msg.dx)
+
+
+class PlannerNode(Node):
+    """Publishes the planned trajectory on ``/planner/trajectory`` when reset.
+
+    Parameters
+    ----------
+    trajectory : the plan to follow (made by :class:`~flatfloor.control.planner.Planner`)
+    period_ns : node period [ns]
+    """
+
+    name = "planner"
+    inputs: Mapping[str, Port] = {}
+    outputs = {"trajectory": Port("/planner/trajectory", PlannedTrajectory)}
+
+    def __init__(self, trajectory: Trajectory, period_ns: int) -> None:
+        self.trajectory = trajectory
+        self.period_ns = period_ns
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        return {"trajectory": trajectory_message(t_ns, self.trajectory)}
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        return {}
+
+
+class ObserverNode(Node):
+    """State estimation from motion capture, wheel encoder and the commands actually sent.
+
+    Inputs: ``mocap`` (``/mocap/pose``), ``encoder`` (``/wheel/encoder``), ``thrusters`` and
+    ``wheel`` (``/cmd/*``, the commands sent at the previous tick and held since). Output:
+    ``estimate`` (``/observer/estimate``). A tick without a new motion-capture sample is a
+    prediction-only step.
+
+    Parameters
+    ----------
+    observer : object with ``reset(x0, P0, t0)`` and ``step(t, y, y_time, u_sent) -> x̂`` and
+        a covariance ``P``
+    platform : the controller's model (forces of the thrusters)
+    x0 : initial estimate, shape (7,)
+    period_ns : node period [ns]
+    """
+
+    name = "observer"
+    inputs = {
+        "mocap": Port("/mocap/pose", MocapPose),
+        "encoder": Port("/wheel/encoder", WheelEncoder, optional=True),
+        "thrusters": Port("/cmd/thrusters", ThrusterCommand),
+        "wheel": Port("/cmd/wheel", WheelCommand),
+    }
+    outputs = {"estimate": Port("/observer/estimate", StateEstimate)}
+
+    def __init__(
+        self, observer: object, platform: Platform, x0: NDArray[np.float64], period_ns: int
+    ) -> None:
+        self.observer = observer
+        self.platform = platform
+        self.x0 = np.asarray(x0, dtype=float)
+        self.period_ns = period_ns
+        self._last_stamp = -1
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self.observer.reset(self.x0, None, t_ns / NS_PER_S)  # type: ignore[attr-defined]
+        self._last_stamp = -1
+        self.missed = 0
+        return {"estimate": self._estimate(t_ns)}
+
+    def _estimate(self, t_ns: int) -> StateEstimate:
+        obs = self.observer
+        return StateEstimate(t_ns, np.array(obs.x), np.array(obs.P))  # type: ignore[attr-defined]
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        u = np.zeros(self.platform.nu)
+        cmd = inputs.get("thrusters")
+        if isinstance(cmd, ThrusterCommand):
+            u[1:] = np.where(cmd.on, self.platform.forces, 0.0)
+        wheel = inputs.get("wheel")
+        if isinstance(wheel, WheelCommand):
+            lim = self.platform.wheel_torque_limit
+            u[0] = min(max(wheel.torque, -lim), lim)
+        y = None
+        y_time = None
+        pose = inputs.get("mocap")
+        if isinstance(pose, MocapPose) and pose.stamp_ns > self._last_stamp:
+            enc = inputs.get("encoder")
+            speed = enc.speed if isinstance(enc, WheelEncoder) else np.nan
+            y = np.append(pose.as_vector(), speed)
+            y_time = pose.stamp_ns / NS_PER_S
+            self._last_stamp = pose.stamp_ns
+        else:
+            self.missed += 1
+        self.observer.step(t_ns / NS_PER_S, y, y_time, u)  # type: ignore[attr-defined]
+        return {"estimate": self._estimate(t_ns)}
+
+
+class ControllerNode(Node):
+    """Feedback about the planned trajectory: continuous control of the relaxed model.
+
+    Inputs: ``estimate`` (``/observer/estimate``), ``trajectory`` (``/planner/trajectory``).
+    Outputs: ``request`` (``/controller/request``) and the ``reference`` being tracked
+    (``/controller/reference``).
+
+    Parameters
+    ----------
+    make_controller : builds a controller (``step(t, x̂) -> u``) for a trajectory; called
+        whenever a new trajectory arrives
+    period_ns : node period [ns]
+    """
+
+    name = "controller"
+    inputs = {
+        "estimate": Port("/observer/estimate", StateEstimate),
+        "trajectory": Port("/planner/trajectory", PlannedTrajectory),
+    }
+    outputs = {
+        "request": Port("/controller/request", ControlRequest),
+        "reference": Port("/controller/reference", ReferenceState),
+    }
+
+    def __init__(self, make_controller: Callable[[Trajectory], object], period_ns: int) -> None:
+        self.make_controller = make_controller
+        self.period_ns = period_ns
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self._traj_msg: PlannedTrajectory | None = None
+        self.controller: object | None = None
+        self.trajectory: Trajectory | None = None
+        return {}
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        msg = inputs.get("trajectory")
+        if isinstance(msg, PlannedTrajectory) and msg is not self._traj_msg:
+            self._traj_msg = msg
+            self.trajectory = message_trajectory(msg)
+            self.controller = self.make_controller(self.trajectory)
+        est = inputs.get("estimate")
+        if self.controller is None or self.trajectory is None or not isinstance(
+            est, StateEstimate
+        ):
+            return {}
+        t = t_ns / NS_PER_S
+        u = self.controller.step(t, est.x)  # type: ignore[attr-defined]
+        tt = min(t, self.trajectory.tf)
+        ref = ReferenceState(t_ns, self.trajectory.state(tt), self.trajectory.input(tt))
+        return {"request": ControlRequest(t_ns, np.asarray(u, dtype=float)), "reference": ref}
+
+
+class ModulatorNode(Node):
+    """Continuous request → thruster valve commands and wheel torque.
+
+    The request's thruster forces are first allocated to non-negative forces that give the
+    same wrench (so no authority is lost to clipping), then modulated into on/off commands held
+    for one period. The wheel torque passes through, clipped to its limit.
+
+    Input ``request`` (``/controller/request``); outputs ``thrusters`` (``/cmd/thrusters``)
+    and ``wheel`` (``/cmd/wheel``).
+    """
+
+    name = "modulator"
+    inputs = {"request": Port("/controller/request", ControlRequest)}
+    outputs = {
+        "thrusters": Port("/cmd/thrusters", ThrusterCommand),
+        "wheel": Port("/cmd/wheel", WheelCommand),
+    }
+
+    def __init__(
+        self,
+        modulator: object,
+        allocate: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+        platform: Platform,
+        period_ns: int,
+    ) -> None:
+        self.modulator = modulator
+        self.allocate = allocate
+        self.platform = platform
+        self.period_ns = period_ns
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self.modulator.reset()  # type: ignore[attr-defined]
+        n = self.platform.n_thrusters
+        return {
+            "thrusters": ThrusterCommand(t_ns, np.zeros(n, dtype=bool)),
+            "wheel": WheelCommand(t_ns, 0.0),
+        }
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        req = inputs.get("request")
+        n = self.platform.n_thrusters
+        if not isinstance(req, ControlRequest):
+            on = np.zeros(n, dtype=bool)
+            tau = 0.0
+        else:
+            u = self.allocate(req.u)
+            on = np.asarray(
+                self.modulator.step(t_ns / NS_PER_S, u[1:]),  # type: ignore[attr-defined]
+                dtype=bool,
+            )
+            lim = self.platform.wheel_torque_limit
+            tau = float(min(max(u[0], -lim), lim))
+        return {"thrusters": ThrusterCommand(t_ns, on), "wheel": WheelCommand(t_ns, tau)}
