@@ -188,13 +188,14 @@ def test_transition_matrix_is_the_exact_exponential_of_the_jacobian():
     f = kf._nodes[0].f
     a, _ = jacobians(x, u, PLATFORM)
     np.testing.assert_allclose(f, expm(a * H), atol=1e-14)
-    # and close to the finite-difference Jacobian of the flow over the period
+    # and close to the finite-difference Jacobian of the flow over the period (it differs by
+    # the rotation of ∂a/∂θ during the period: ~θ̇ h of a 1e-3 entry)
     fd = np.empty((7, 7))
     for i in range(7):
         d = np.zeros(7)
         d[i] = 1e-6
         fd[:, i] = (rk4_step(x + d, u, PLATFORM, H) - rk4_step(x - d, u, PLATFORM, H)) / 2e-6
-    np.testing.assert_allclose(f, fd, atol=2e-5)
+    np.testing.assert_allclose(f, fd, atol=1e-4)
 
 
 def test_u_sent_is_the_command_held_over_the_interval_ending_at_t():
@@ -237,26 +238,311 @@ def test_saturated_wheel_is_not_predicted_past_its_speed_limit():
 # ----------------------------------------------------------------------------- (1) consistency
 
 
-def test_filter_is_consistent_nees_within_chi_square_bounds():
-    """Time-averaged NEES over several matched runs within its 95 % chi-square bounds.
+NEES_SEEDS = range(4)
+NEES_STEPS = 2000
+NEES_THIN = 20  # ticks between samples taken as independent (autocorrelation < 0.05)
 
-    Consecutive NEES values of one run are correlated (the filter has memory of a few
-    periods), so the bound chi2.ppf(…, 7N)/N, which assumes N independent samples, is
-    applied to samples taken every 10th tick of 4 independent runs; the mean over all ticks
-    is reported beside it and held to the same interval.
+
+def test_filter_is_consistent_nees_within_chi_square_bounds():
+    """Time-averaged NEES of matched runs within its 95 % chi-square bounds (7 dof).
+
+    The bound chi2.ppf([0.025, 0.975], 7N)/N holds for N *independent* samples. Consecutive
+    NEES values of one run are not: the filter remembers a few periods (autocorrelation 0.8
+    at one tick, 0.3 at 5, 0.1 at 10, 0.02 at 20), and the spread of a run's 2000-tick mean
+    is about three times the independent-sample value. So the bound is applied to every 20th
+    tick of 4 independent runs (N = 400); the mean over all ticks is printed beside it.
     """
-    values = []
-    for seed in range(4):
-        run = simulate(2000, seed)
+    runs, ratios = [], []
+    for seed in NEES_SEEDS:
+        run = simulate(NEES_STEPS, seed)
         est, cov = filter_run(run, seed=seed)
-        values.append(nees(est, cov, run.x))
-    values = np.array(values)
-    thinned = values[:, ::10].ravel()
-    lo, hi = chi2.ppf([0.025, 0.975], 7 * thinned.size) / thinned.size
-    print(f"NEES thinned {thinned.mean():.3f} in [{lo:.3f}, {hi:.3f}]; all {values.mean():.3f}")
+        runs.append(nees(est, cov, run.x))
+        ratios.append(se2.diff(est, run.x) ** 2 / np.einsum("kii->ki", cov))
+    values = np.array(runs)
+    thinned = values[:, ::NEES_THIN]
+    n = thinned.size
+    lo, hi = chi2.ppf([0.025, 0.975], 7 * n) / n
+    print(
+        f"NEES every {NEES_THIN}th tick: {thinned.mean():.3f} in [{lo:.3f}, {hi:.3f}] "
+        f"(N = {n}); all ticks {values.mean():.3f}; per run {values.mean(axis=1).round(3)}"
+    )
     assert lo <= thinned.mean() <= hi
-    assert lo <= values.mean() <= hi
-    # per run too, with the bound of its thinned samples
-    n = values[0, ::10].size
-    lo1, hi1 = chi2.ppf([0.005, 0.995], 7 * n) / n
-    assert np.all((values[:, ::10].mean(axis=1) > lo1) & (values[:, ::10].mean(axis=1) < hi1))
+    # no run is off on its own (99 % bounds of one run's thinned samples)
+    n1 = thinned.shape[1]
+    lo1, hi1 = chi2.ppf([0.005, 0.995], 7 * n1) / n1
+    assert np.all((thinned.mean(axis=1) > lo1) & (thinned.mean(axis=1) < hi1))
+    # and each state's normalised error squared is near 1 (no component over- or
+    # under-confident)
+    ratio = np.concatenate(ratios)[::NEES_THIN].mean(axis=0)
+    print(f"per-state e_i^2 / P_ii: {ratio.round(3)}")
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
+
+
+# ----------------------------------------------------------------------------- (2) dropouts
+
+
+def test_missing_measurements_are_prediction_only_and_a_dropout_burst_recovers():
+    run = simulate(NEES_STEPS, 0)
+    n_meas = np.ones(len(run.t), dtype=bool)
+    start, burst = 500, 10  # 1 s without measurements
+    n_meas[start : start + burst] = False
+    kf = make_filter()
+    est, cov = filter_run(run, kf, measured=n_meas)
+    ref_est, ref_cov = filter_run(run)
+    np.testing.assert_array_equal(est[:start], ref_est[:start])
+    # during the burst: covariance grows at every tick, the estimate follows the model
+    traces = np.trace(cov[start - 1 : start + burst], axis1=1, axis2=2)
+    assert np.all(np.diff(traces) > 0)
+    x = est[start - 1].copy()
+    for k in range(start, start + burst):
+        for _ in range(10):
+            x = rk4_step(x, run.u[k - 1], PLATFORM, H / 10)
+        x[2] = se2.wrap(x[2])
+        np.testing.assert_allclose(se2.diff(est[k], x), 0.0, atol=1e-6)
+    # ... and the truth stays within the grown covariance
+    err = np.abs(se2.diff(est, run.x))[start : start + burst]
+    sig = np.sqrt(np.einsum("kii->ki", cov[start : start + burst]))
+    assert np.all(err < 4 * sig)
+    # after it: the first measurement is accepted and the filter is back to normal in 2 s
+    assert kf.rejected == 0
+    after = start + burst + 20
+    np.testing.assert_allclose(np.diag(cov[after]), np.diag(ref_cov[after]), rtol=0.05)
+    assert np.abs(se2.diff(est[after:], ref_est[after:])).max(axis=0)[:3].max() < 2e-3
+
+
+# ----------------------------------------------------------------------------- (3) latency
+
+
+def _latency_run(latency: float, compensate: bool) -> float:
+    """RMS position error [m] of a filter whose mocap samples arrive ``latency`` late."""
+    run = simulate(1200, 7, mid=True)
+    kf = make_filter()
+    kf.reset(initial_estimate(run, 7))
+    steps = int(math.floor(latency / H + 1e-9))
+    half = abs(latency / H - steps - 0.5) < 1e-9  # sampled half-way through a period
+    err = []
+    for k in range(len(run.t)):
+        j = k - steps - (1 if half else 0)
+        y = y_time = None
+        if j >= 0:
+            y = run.y_mid[j] if half else run.y[j]
+            taken = run.t[j] + (H / 2 if half else 0.0)
+            y_time = taken if compensate else run.t[k]
+        x = kf.step(run.t[k], y, y_time, run.u[k - 1] if k else np.zeros(9))
+        if k >= 100:
+            err.append(np.hypot(*(x[:2] - run.x[k, :2])))
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+@pytest.mark.parametrize(("latency", "max_ratio"), [(0.05, 0.5), (0.1, 0.3), (0.2, 0.2)])
+def test_latency_compensation_beats_treating_late_measurements_as_current(latency, max_ratio):
+    """The 0.05 s case is sampled half-way through a period (a node is inserted there)."""
+    on_time = _latency_run(0.0, True)
+    compensated = _latency_run(latency, True)
+    naive = _latency_run(latency, False)
+    print(f"latency {latency}: rms position error on time {on_time * 1e3:.2f} mm, "
+          f"compensated {compensated * 1e3:.2f} mm, uncompensated {naive * 1e3:.2f} mm")
+    assert compensated < max_ratio * naive
+    assert compensated < 1.6 * on_time
+
+
+@pytest.mark.parametrize("delay", [1, 2, 3])
+def test_a_late_measurement_gives_the_estimate_it_would_have_given_on_time(delay):
+    """Rolling back is exact: the filter at tick k with measurements up to k − delay equals a
+    filter that got them on time and then predicted to k with the same commands.
+
+    Exact for the linear model; here to first order in the correction, because the stored
+    intervals are carried linearised about the state first predicted (the difference is
+    ~1e-4 of a standard deviation, in the estimate and in the covariance).
+    """
+    run = simulate(NEES_STEPS, 1)
+    late, on_time = make_filter(), make_filter()
+    x0 = initial_estimate(run, 1)
+    late.reset(x0)
+    on_time.reset(x0)
+    worst_x = worst_p = 0.0
+    snapshots: dict[int, KalmanFilter] = {}  # the on-time filter at each recent tick
+    for k in range(300):
+        u = run.u[k - 1] if k else np.zeros(9)
+        j = k - delay
+        x_late = late.step(run.t[k], run.y[j] if j >= 0 else None, run.t[j], u)
+        on_time.step(run.t[k], run.y[k], run.t[k], u)
+        if j >= 0 and k >= 20:
+            ref = copy.deepcopy(snapshots[j])
+            for i in range(j + 1, k + 1):
+                ref.step(run.t[i], None, None, run.u[i - 1])
+            sig = np.sqrt(np.diag(ref.P))
+            worst_x = max(worst_x, np.abs(se2.diff(x_late, ref.x) / sig).max())
+            worst_p = max(worst_p, np.abs((late.P - ref.P) / np.outer(sig, sig)).max())
+        snapshots[k] = copy.deepcopy(on_time)
+        snapshots.pop(k - delay - 1, None)
+    assert worst_x < 1e-3
+    assert worst_p < 1e-3
+
+
+def test_measurements_out_of_order_and_off_the_tick_grid_are_fused_at_their_time():
+    run = simulate(400, 2, mid=True)
+    ordered, shuffled = make_filter(), make_filter()
+    for kf in (ordered, shuffled):
+        kf.reset(initial_estimate(run, 2))
+    for k in range(300):
+        u = run.u[k - 1] if k else np.zeros(9)
+        ordered.step(run.t[k], None, None, u)
+        shuffled.step(run.t[k], None, None, u)
+        if k >= 3:
+            # two samples half a period apart, delivered newest first to one of the filters
+            pair = [(run.y_mid[k - 3], run.t[k - 3] + H / 2), (run.y[k - 2], run.t[k - 2])]
+            for y, tau in pair:
+                ordered.step(run.t[k], y, tau, u)
+            for y, tau in pair[::-1]:
+                shuffled.step(run.t[k], y, tau, u)
+    np.testing.assert_allclose(se2.diff(ordered.x, shuffled.x), 0.0, atol=1e-9)
+    np.testing.assert_allclose(ordered.P, shuffled.P, rtol=1e-6)
+    assert ordered.rejected == shuffled.rejected == 0
+    assert np.abs(se2.diff(ordered.x, run.x[299]))[:2].max() < 0.02
+
+
+def test_measurements_older_than_the_history_are_ignored_and_counted():
+    kf = make_filter(history=0.5)
+    kf.reset(np.zeros(7))
+    for k in range(1, 11):
+        kf.step(k * H, None, None, np.zeros(9))
+    p = kf.P
+    kf.step(1.1, np.ones(7), 0.3, np.zeros(9))  # 0.8 s old
+    assert kf.stale == 1 and kf.rejected == 0
+    np.testing.assert_array_equal(kf.x, np.zeros(7))
+    kf.step(1.2, np.zeros(7), 0.75, np.zeros(9))  # 0.45 s old: fused
+    assert kf.stale == 1 and kf.rejected == 0
+    assert np.trace(kf.P) < np.trace(p)
+
+
+# ----------------------------------------------------------------------------- (4) wrapping
+
+
+def test_steady_rotation_through_pi_is_tracked_without_a_jump():
+    omega = 0.5  # [rad/s]: through ±π every 12.6 s
+    run = simulate(600, 3, x0=(0.0, 0.0, 2.5, 0.0, 0.0, omega, 0.0), fire_probability=0.0)
+    est, cov = filter_run(run, seed=3)
+    assert np.all((est[:, 2] >= -np.pi) & (est[:, 2] < np.pi))
+    crossings = np.flatnonzero(np.abs(np.diff(run.x[:, 2])) > np.pi)
+    assert crossings.size == 0  # the truth heading is unwrapped; the estimate wraps
+    wraps = np.flatnonzero(np.abs(np.diff(est[:, 2])) > np.pi)
+    assert wraps.size >= 3
+    step = se2.wrap(np.diff(est[:, 2]))
+    assert np.abs(step - omega * H).max() < 0.02
+    err = se2.diff(est, run.x)
+    assert np.abs(err[:, 2]).max() < 5 * math.radians(CFG.sensors.sigma_angle_deg)
+    values = nees(est, cov, run.x)
+    assert values.max() < chi2.isf(1e-4, 7)
+    near = np.concatenate([w + np.arange(-2, 3) for w in wraps])
+    assert values[near].max() < chi2.isf(1e-3, 7)
+
+
+def test_reset_wraps_the_heading():
+    kf = make_filter()
+    kf.reset(np.r_[0.0, 0.0, 3.0 * np.pi, np.zeros(4)])
+    assert kf.x[2] == pytest.approx(-np.pi)
+
+
+# ----------------------------------------------------------------------------- (5) gating
+
+
+def test_nan_and_outlier_measurements_are_rejected_and_counted():
+    run = simulate(200, 4)
+    good, bad = make_filter(), make_filter()
+    for kf in (good, bad):
+        kf.reset(initial_estimate(run, 4))
+    y_prev = run.y[0]
+    for k in range(150):
+        u = run.u[k - 1] if k else np.zeros(9)
+        y = run.y[k].copy()
+        y_good = y
+        if k == 50:
+            y = np.full(7, np.nan)
+        elif k == 60:
+            y[6] = np.nan
+        elif k == 70:
+            y[0] += 1.0  # a 1 m outlier
+        elif k == 80:
+            y[2] = se2.wrap(y[2] + np.pi / 2)
+        if k in (50, 60, 70, 80):
+            y_good = None  # the reference filter simply misses these
+        bad.step(run.t[k], y, run.t[k], u)
+        if k in (51, 71):
+            # the same bad sample delivered again (a topic keeps its last value)
+            bad.step(run.t[k], y_prev, run.t[k - 1], u)
+        good.step(run.t[k], y_good, run.t[k], u)
+        y_prev = y
+        np.testing.assert_array_equal(bad.x, good.x)
+        np.testing.assert_array_equal(bad.P, good.P)
+    assert bad.rejected == 4 and good.rejected == 0
+    assert bad.reinitialised == 0
+
+
+def test_gate_is_the_chi_square_quantile_of_the_configured_probability():
+    assert make_filter().gate == pytest.approx(chi2.isf(1e-6, 7))
+    assert make_filter(gate_probability=1e-3).gate == pytest.approx(chi2.isf(1e-3, 7))
+
+
+def test_persistent_disagreement_reinitialises_from_the_measurements():
+    run = simulate(200, 5)
+    kf = make_filter(max_rejections=5)
+    kf.reset(initial_estimate(run, 5) + np.r_[0.5, np.zeros(6)])
+    for k in range(20):
+        kf.step(run.t[k], run.y[k], run.t[k], run.u[k - 1] if k else np.zeros(9))
+    assert kf.rejected == 5 and kf.reinitialised == 1
+    assert np.abs(se2.diff(kf.x, run.x[19]))[:2].max() < 0.02
+    never = make_filter(max_rejections=0)
+    never.reset(initial_estimate(run, 5) + np.r_[0.5, np.zeros(6)])
+    for k in range(20):
+        never.step(run.t[k], run.y[k], run.t[k], run.u[k - 1] if k else np.zeros(9))
+    assert never.rejected == 20 and never.reinitialised == 0
+
+
+# ----------------------------------------------------------------------------- (6) determinism
+
+
+def test_estimate_is_deterministic():
+    run = simulate(NEES_STEPS, 0)
+    a_est, a_cov = filter_run(run, seed=0, delay=2)
+    simulate.cache_clear()
+    run2 = simulate(NEES_STEPS, 0)
+    b_est, b_cov = filter_run(run2, seed=0, delay=2)
+    np.testing.assert_array_equal(run.x, run2.x)
+    np.testing.assert_array_equal(a_est, b_est)
+    np.testing.assert_array_equal(a_cov, b_cov)
+    kf = make_filter()
+    first = filter_run(run, kf)[0]
+    again = filter_run(run, kf)[0]  # reset returns to the same state
+    np.testing.assert_array_equal(first, again)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def test_measurement_sync_pairs_a_late_pose_with_the_encoder_reading_of_its_time():
+    sync = MeasurementSync(history_s=1.0)
+
+    def pose(stamp_ns: int, theta: float) -> MocapPose:
+        return MocapPose(stamp_ns, np.array([1.0, 2.0]), yaw_quaternion(theta), theta,
+                         np.array([0.1, 0.2]), 0.3)
+
+    assert sync.pair(pose(0, 0.5), None) == (None, None)  # no encoder reading yet
+    for k in range(5):
+        sync.pair(None, WheelEncoder(k * 100_000_000, 10.0 * k))
+    y, y_time = sync.pair(pose(200_000_000, 0.5), WheelEncoder(500_000_000, 50.0))
+    np.testing.assert_array_equal(y, [1.0, 2.0, 0.5, 0.1, 0.2, 0.3, 20.0])
+    assert y_time == pytest.approx(0.2)
+    # the same pose again: nothing new
+    assert sync.pair(pose(200_000_000, 0.5), WheelEncoder(500_000_000, 50.0)) == (None, None)
+    y, _ = sync.pair(pose(250_000_000, 0.5), None)
+    assert y[6] == pytest.approx(25.0)  # interpolated
+
+
+def test_observer_config_keys_are_settable():
+    cfg = load_config(overrides=["observer.accel_noise=0.02", "observer.max_rejections=3"])
+    assert cfg.observer.accel_noise == 0.02 and cfg.observer.max_rejections == 3
+    kf = KalmanFilter(PLATFORM, H, cfg.sensors, cfg.observer)
+    r = np.diag(kf.R)
+    assert r[0] == pytest.approx(0.005**2) and r[2] == pytest.approx(math.radians(0.5) ** 2)
+    assert r[6] == pytest.approx(0.1**2)

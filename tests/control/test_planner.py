@@ -148,7 +148,7 @@ def test_resimulated_turning_plan_follows_the_plan() -> None:
     """A 2 rad turn while moving 1.4 m in 10 s (rotation makes the dynamics nonlinear):
     Hermite–Simpson's O(h⁴) error, within 1e-5 m over 41 knots."""
     res = PLANNER.plan(at(0.0, 0.0), at(1.0, 1.0, 2.0), 10.0)
-    err = resimulate(res.trajectory, 1e-3)
+    err = resimulate(res.trajectory, 2e-3)
     assert err[:2].max() < 1e-5 and err[3:5].max() < 1e-5
 
 

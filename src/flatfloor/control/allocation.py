@@ -110,12 +110,11 @@ class Allocator:
     def __init__(self, platform: Platform, method: str = "auto") -> None:
         if method not in ("auto", "pairs", "lp"):
             raise ValueError(f"method must be 'auto', 'pairs' or 'lp', got {method!r}")
-        self.platform = platform
         self.n = platform.n_thrusters
         self.wrench = np.array(platform.wrench_matrix[:, 1:], dtype=float)
         self.forces = np.array(platform.forces, dtype=float)
         self.torque_limit = float(platform.wheel_torque_limit)
-        self._pairs = self._setup_pairs() if method != "lp" else None
+        self._pairs = self._setup_pairs(platform) if method != "lp" else None
         if method == "pairs" and self._pairs is None:
             raise ValueError(
                 "the thruster layout is not counter-facing pairs with a rank-3 wrench matrix "
@@ -125,8 +124,8 @@ class Allocator:
 
     # ------------------------------------------------------------------ set-up
 
-    def _setup_pairs(self) -> _PairSolver | None:
-        pairs = find_pairs(self.platform)
+    def _setup_pairs(self, platform: Platform) -> _PairSolver | None:
+        pairs = find_pairs(platform)
         if pairs is None or len(pairs) > 4:
             return None
         first = np.array([i for i, _ in pairs])
@@ -314,16 +313,22 @@ class _PairSolver:
 
 
 _CACHE: dict[int, tuple[weakref.ref[Platform], Allocator]] = {}
+_CACHE_SIZE = 16
 
 
 def allocator_for(platform: Platform) -> Allocator:
-    """The (cached) :class:`Allocator` of a platform."""
+    """The (cached) :class:`Allocator` of a platform.
+
+    The cache holds the last few platforms by identity (weakly: it keeps none alive).
+    """
     key = id(platform)
     hit = _CACHE.get(key)
     if hit is not None and hit[0]() is platform:
         return hit[1]
     alloc = Allocator(platform)
-    _CACHE[key] = (weakref.ref(platform, lambda _, k=key: _CACHE.pop(k, None)), alloc)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = (weakref.ref(platform), alloc)
     return alloc
 
 

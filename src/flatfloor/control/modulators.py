@@ -15,10 +15,12 @@ cannot pull, and asking for more than f̄ means "always on").
 - :class:`PWPF` (``"pwpf"``): pulse-width pulse-frequency modulation, a first-order filter
   K_m / (τ_m s + 1) on the normalised error (request / f̄ − valve), sampled each period, and a
   Schmitt trigger (on above ``pwpf_on``, off below ``pwpf_off``). It has a dead zone below
-  a request of about ``pwpf_on / pwpf_gain`` · f̄.
+  a request of about ``pwpf_on / pwpf_gain`` · f̄ (3 % by default) and, at 10 Hz with the
+  default 0.2 s minimum off time, delivers a few per cent less than asked above ~60 % duty;
+  the defaults (K_m 16, τ_m 1 s, 0.5 / 0.1) give a near-linear duty in between.
 - :class:`PWM` (``"pwm"``): duty cycle request / f̄ over a fixed window of ``pwm_window``
-  seconds, sampled at the window's start, on first then off; the on time is rounded to whole
-  periods and to what the minimum on/off times allow.
+  seconds, on first then off, naturally sampled (the current request sets the pulse width);
+  the on time is rounded to whole periods and to what the minimum on/off times allow.
 
 The wheel torque is not modulated (it is continuous).
 """
@@ -91,11 +93,17 @@ class Modulator:
         Returns
         -------
         ndarray, shape (n,), bool — True: valve open for the period.
+
+        Raises
+        ------
+        ValueError : a request of the wrong shape, or not finite.
         """
         f = np.asarray(f_request, dtype=float)
         if f.shape != (self.n,):
             raise ValueError(f"f_request must have shape ({self.n},), got {f.shape}")
-        f = np.minimum(np.maximum(np.nan_to_num(f, nan=0.0), 0.0), self.forces)
+        if not np.isfinite(f).all():
+            raise ValueError(f"f_request must be finite, got {f}")
+        f = np.minimum(np.maximum(f, 0.0), self.forces)
         want = self._want(t, f)
         cmd = self._constrain(t, want)
         self._delivered(t, f, cmd)
@@ -186,12 +194,15 @@ class PWPF(Modulator):
 
 
 class PWM(Modulator):
-    """Pulse-width modulation over a fixed window.
+    """Pulse-width modulation over a fixed window of N = round(``pwm_window`` / h) periods.
 
-    At the start of each window of N = round(``pwm_window`` / h) periods the duty
-    d = request / f̄ is sampled and the valve is opened for the first round(d N) periods,
-    rounded further so that a pulse is at least ``min_on`` long and a gap within the window at
-    least ``min_off`` long.
+    Naturally sampled, like an analog PWM against a sawtooth carrier: in the period at phase
+    k ∈ [0, N) of its window the valve is open when k < round(d N), with d = request / f̄ the
+    *current* duty, rounded further so that a pulse is at least ``min_on`` long and a gap
+    within the window at least ``min_off`` long. A constant request gives one pulse of
+    round(d N) periods at the start of each window. (Sampling d only at the window's start
+    instead adds up to a window of delay, which destabilises the default tracker with a 1 s
+    window.)
     """
 
     def __init__(
@@ -205,7 +216,6 @@ class PWM(Modulator):
     def reset(self) -> None:
         super().reset()
         self._window_start = -math.inf
-        self._on_periods = np.zeros(self.n, dtype=int)
 
     def _periods_on(self, d: Array) -> NDArray[np.int_]:
         n = self.window_periods
@@ -225,9 +235,8 @@ class PWM(Modulator):
         window = self.window_periods * self.period_s
         if t >= self._window_start + window - self._eps:
             self._window_start = t
-            self._on_periods = self._periods_on(f / self.forces)
         elapsed = round((t - self._window_start) / self.period_s)
-        return elapsed < self._on_periods
+        return elapsed < self._periods_on(f / self.forces)
 
 
 MODULATORS: dict[str, type[Modulator]] = {

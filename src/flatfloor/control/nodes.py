@@ -85,7 +85,7 @@ class ObserverNode(Node):
     name = "observer"
     inputs = {
         "mocap": Port("/mocap/pose", MocapPose),
-        "encoder": Port("/wheel/encoder", WheelEncoder, optional=True),
+        "encoder": Port("/wheel/encoder", WheelEncoder),
         "thrusters": Port("/cmd/thrusters", ThrusterCommand),
         "wheel": Port("/cmd/wheel", WheelCommand),
     }
@@ -94,15 +94,17 @@ class ObserverNode(Node):
     def __init__(
         self, observer: object, platform: Platform, x0: NDArray[np.float64], period_ns: int
     ) -> None:
+        from flatfloor.control.observer import MeasurementSync
+
         self.observer = observer
         self.platform = platform
         self.x0 = np.asarray(x0, dtype=float)
         self.period_ns = period_ns
-        self._last_stamp = -1
+        self._sync = MeasurementSync()
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.observer.reset(self.x0, None, t_ns / NS_PER_S)  # type: ignore[attr-defined]
-        self._last_stamp = -1
+        self._sync.reset()
         self.missed = 0
         return {"estimate": self._estimate(t_ns)}
 
@@ -119,16 +121,13 @@ class ObserverNode(Node):
         if isinstance(wheel, WheelCommand):
             lim = self.platform.wheel_torque_limit
             u[0] = min(max(wheel.torque, -lim), lim)
-        y = None
-        y_time = None
         pose = inputs.get("mocap")
-        if isinstance(pose, MocapPose) and pose.stamp_ns > self._last_stamp:
-            enc = inputs.get("encoder")
-            speed = enc.speed if isinstance(enc, WheelEncoder) else np.nan
-            y = np.append(pose.as_vector(), speed)
-            y_time = pose.stamp_ns / NS_PER_S
-            self._last_stamp = pose.stamp_ns
-        else:
+        enc = inputs.get("encoder")
+        y, y_time = self._sync.pair(
+            pose if isinstance(pose, MocapPose) else None,
+            enc if isinstance(enc, WheelEncoder) else None,
+        )
+        if y is None:
             self.missed += 1
         self.observer.step(t_ns / NS_PER_S, y, y_time, u)  # type: ignore[attr-defined]
         return {"estimate": self._estimate(t_ns)}

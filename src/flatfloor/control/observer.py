@@ -43,10 +43,18 @@ constant kinematic part), and this affine system is integrated exactly (zero-ord
 
 A is nilpotent (A⁴ = 0), so the series of F and G end after four terms and are exact. The
 local linearisation keeps the first-order effect of the rotation during the interval on the
-thrust direction; it agrees with :func:`~flatfloor.model.dynamics.rk4_step` over 0.1 s to
-better than 1e-7 in every component. The wheel torque used is the command clipped to the
-platform's torque limit and to what keeps the wheel within its speed limit (the motor
-delivers no more), so a saturated wheel does not make the prediction run away.
+thrust direction; over 0.1 s it agrees with :func:`~flatfloor.model.dynamics.rk4_step` to
+1e-7 in position, heading, rates and wheel speed and to 1e-5 m/s in velocity at the
+platform's 30°/s (the neglected second-order rotation), against a process noise of ~1e-3 m/s
+per period. The wheel torque used is the command clipped to the platform's torque limit and
+to what keeps the wheel within its speed limit (the motor delivers no more), so a saturated
+wheel does not make the prediction run away and the encoder's readings are not gated out.
+
+A delayed measurement's correction is carried forward through the stored intervals with
+their stored transitions, ``x_{k+1} = m_k ⊕ F_k (x_k ⊖ x̄_k)`` and ``P_{k+1} = F_k P_k F_kᵀ +
+Q_k``: exact for the linear model, first order in the correction here (~1e-4 of a standard
+deviation from re-running the prediction), and a few µs per interval instead of a new
+linearisation.
 
 Process noise (``observer:`` config): disturbances held constant over each interval, entering
 like inputs, so ``Q = G M Gᵀ`` with ::
@@ -63,7 +71,9 @@ like inputs, so ``Q = G M Gᵀ`` with ::
   (acts on the wheel and, as a reaction, on the body).
 
 These are zero-mean white stand-ins for disturbances that are really slow (a slope is a bias
-along the path); the measurements at 10 Hz keep the resulting lag small.
+along the path); the measurements at 10 Hz keep the resulting lag small. Each is held over
+one prediction interval, so Q scales with h²; an interval split by a measurement taken
+between two ticks gets the noise of each part.
 
 Measurement (eq. (3)): ``y = x + v``, H = I, ``R = diag(σ_p², σ_p², σ_θ², σ_v², σ_v², σ_ω²,
 σ_w²)`` from the ``sensors:`` σ's. The heading innovation is wrapped. Update with the optimal
@@ -75,6 +85,10 @@ rejected and counted (:attr:`KalmanFilter.rejected`); the step is then predictio
 ``cfg.max_rejections`` finite measurements in a row are rejected, the filter concludes that
 its own estimate is what is wrong and re-initialises from the measurement (x̂ = y, P = R;
 counted in :attr:`KalmanFilter.reinitialised`).
+
+Speed: a step costs ~30–50 µs (the Jacobians from :mod:`flatfloor.model.dynamics` are a third
+of it); the 7 × 7 linear algebra runs in small numba kernels cached on disk, compiled once on
+first use.
 """
 
 from __future__ import annotations
@@ -119,11 +133,12 @@ def measurement_covariance(cfg: SensorsConfig) -> Array:
 
 
 # ----------------------------------------------------------------------------- kernels
-# The filter's linear algebra on 7 × 7 matrices, compiled: with numpy each of the ~40 small
-# matrix operations of a step costs 1–2 µs of call overhead, more than the arithmetic.
+# The filter's linear algebra on 7 × 7 matrices, compiled. With numpy each of the ~40 small
+# matrix operations of a step costs 1–2 µs of call overhead, more than its arithmetic. Plain
+# loops only (no BLAS/LAPACK wrappers), which keeps numba's one-off compile time short.
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _wrap(a: float) -> float:  # pragma: no cover - compiled
     """:func:`flatfloor.model.se2.wrap` of one angle [rad], into [−π, π)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -131,7 +146,7 @@ def _wrap(a: float) -> float:  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _mm(a: Array, b: Array) -> Array:  # pragma: no cover - compiled
-    """a @ b of small dense matrices."""
+    """a @ b."""
     n, k = a.shape
     m = b.shape[1]
     out = np.zeros((n, m))
@@ -144,10 +159,74 @@ def _mm(a: Array, b: Array) -> Array:  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
+def _mmt(a: Array, b: Array) -> Array:  # pragma: no cover - compiled
+    """a @ b.T."""
+    n, k = a.shape
+    m = b.shape[0]
+    out = np.empty((n, m))
+    for i in range(n):
+        for c in range(m):
+            acc = 0.0
+            for j in range(k):
+                acc += a[i, j] * b[c, j]
+            out[i, c] = acc
+    return out
+
+
+@numba.njit(cache=True)
+def _mv(a: Array, v: Array) -> Array:  # pragma: no cover - compiled
+    """a @ v."""
+    n, k = a.shape
+    out = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(k):
+            acc += a[i, j] * v[j]
+        out[i] = acc
+    return out
+
+
+@numba.njit(cache=True)
 def _sandwich(f: Array, p: Array, q: Array) -> Array:  # pragma: no cover - compiled
     """f p fᵀ + q, symmetrised."""
-    out = _mm(_mm(f, p), f.T.copy()) + q
+    out = _mmt(_mm(f, p), f) + q
     return 0.5 * (out + out.T)
+
+
+@numba.njit(cache=True)
+def _spd_inverse(s: Array) -> tuple[Array, bool]:  # pragma: no cover - compiled
+    """Inverse of a symmetric positive-definite matrix by Cholesky, and whether s was one."""
+    n = s.shape[0]
+    low = np.zeros((n, n))
+    for j in range(n):
+        d = s[j, j]
+        for k in range(j):
+            d -= low[j, k] * low[j, k]
+        if not d > 0.0:
+            return low, False
+        low[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            v = s[i, j]
+            for k in range(j):
+                v -= low[i, k] * low[j, k]
+            low[i, j] = v / low[j, j]
+    inv_low = np.zeros((n, n))  # L⁻¹, lower triangular
+    for j in range(n):
+        inv_low[j, j] = 1.0 / low[j, j]
+        for i in range(j + 1, n):
+            v = 0.0
+            for k in range(j, i):
+                v -= low[i, k] * inv_low[k, j]
+            inv_low[i, j] = v / low[i, i]
+    out = np.empty((n, n))  # S⁻¹ = L⁻ᵀ L⁻¹
+    for i in range(n):
+        for j in range(i, n):
+            v = 0.0
+            for k in range(j, n):
+                v += inv_low[k, i] * inv_low[k, j]
+            out[i, j] = v
+            out[j, i] = v
+    return out, True
 
 
 @numba.njit(cache=True)
@@ -169,17 +248,16 @@ def _predict_kernel(
     G = ∫₀ʰ e^{As} ds = h (I + Ah/2 + (Ah)²/6 + (Ah)³/24) and F = e^{Ah} = I + A G.
     """
     n = x.shape[0]
-    fx = a0 @ x + b @ u
+    fx = _mv(a0, x) + _mv(b, u)
     eye = np.eye(n)
     ah = a * h
     g = h * (eye + _mm(ah, eye / 2.0 + _mm(ah, eye / 6.0 + ah / 24.0)))
     f = eye + _mm(a, g)
-    m = x + g @ fx
+    m = x + _mv(g, fx)
     m[2] = _wrap(m[2])
     s2 = force_err2 * u * u
     s2[0] = torque_var
-    bs = b * s2
-    q = _sandwich(g, _mm(bs, b.T.copy()) + m_const, np.zeros((n, n)))
+    q = _sandwich(g, _mmt(b * s2, b) + m_const, np.zeros((n, n)))
     return m, f, q, _sandwich(f, p, q)
 
 
@@ -190,7 +268,7 @@ def _carry_kernel(
     """A stored interval applied to a corrected start: m ⊕ F (x ⊖ lin), F p Fᵀ + Q."""
     d = x - lin
     d[2] = _wrap(d[2])
-    xn = m + f @ d
+    xn = m + _mv(f, d)
     xn[2] = _wrap(xn[2])
     return xn, _sandwich(f, p, q)
 
@@ -199,20 +277,24 @@ def _carry_kernel(
 def _update_kernel(
     x: Array, p: Array, y: Array, r: Array
 ) -> tuple[Array, Array, float]:  # pragma: no cover - compiled
-    """Kalman update with H = I: (x⁺, P⁺, νᵀ S⁻¹ ν); the distance is NaN if y is not finite.
+    """Kalman update with H = I: (x⁺, P⁺, νᵀ S⁻¹ ν). The distance is NaN if y is not finite
+    (and infinite if S is not positive definite); x and P are then returned unchanged.
 
     K = P S⁻¹, S = P + R; P⁺ = (I − K) P = R S⁻¹ P (symmetrised); ν has its heading wrapped.
     """
     for i in range(y.shape[0]):
         if not math.isfinite(y[i]):
             return x, p, math.nan
+    s_inv, ok = _spd_inverse(p + r)
+    if not ok:
+        return x, p, math.inf
     nu = y - x
     nu[2] = _wrap(nu[2])
-    s_inv = np.linalg.inv(p + r)
-    s_inv = 0.5 * (s_inv + s_inv.T)
-    w = s_inv @ nu
-    d2 = nu @ w
-    xn = x + p @ w
+    w = _mv(s_inv, nu)
+    d2 = 0.0
+    for i in range(nu.shape[0]):
+        d2 += nu[i] * w[i]
+    xn = x + _mv(p, w)
     xn[2] = _wrap(xn[2])
     pn = _mm(_mm(r, s_inv), p)
     return xn, 0.5 * (pn + pn.T), d2
@@ -252,7 +334,7 @@ class KalmanFilter:
     ----------
     platform : the controller's platform model (inertia, thruster geometry, wheel limits)
     period_s : nominal interval between calls of :meth:`step` [s] (the controller period);
-        other intervals are handled exactly, this one is only the unit of the default history
+        any interval is handled exactly, this one only bounds the history from below
     sensors_cfg : the ``sensors:`` section; its σ's give R
     cfg : the ``observer:`` section (process noise, gate, history, re-initialisation)
     """
@@ -275,7 +357,6 @@ class KalmanFilter:
         self._history = max(cfg.history, self.period_s)
         # constant kinematic part of eq. (1): ∂ẋ/∂x with no force applied
         self._a0 = jacobians(np.zeros(NX), np.zeros(self.nu), platform)[0]
-        self._eye = np.eye(NX)
         self._m_const = np.diag(
             [0.0, 0.0, 0.0, cfg.accel_noise**2, cfg.accel_noise**2,
              cfg.angular_accel_noise**2, 0.0]

@@ -550,10 +550,11 @@ class Planner:
         x_init, x_final : shape (7,) — start and target states
         duration : [s], > 0
         knots : N, default ``planner.knots``
-        warm_start : a previous plan to start from. A :class:`PlanResult` with the same N
-            gives a primal–dual warm start; otherwise (a :class:`Trajectory`, or another N)
-            its states, resampled on the new knots and moved rigidly so that they start at
-            x_init, are the primal guess. Default: an interpolation between the end states.
+        warm_start : a previous plan to start from. Its states, resampled on the new knots,
+            moved rigidly so that they start at x_init and corrected linearly to end at
+            x_final, and its inputs are the primal guess; a :class:`PlanResult` with the same
+            N and duration also gives its multipliers (primal–dual warm start). Default: an
+            interpolation between the end states (:func:`_guess`).
         t0 : time of the first knot in the returned trajectory [s]
 
         Returns

@@ -27,24 +27,33 @@ Weights (Bryson's rule, ``controller:`` config)
 -----------------------------------------------
 Q_ii = 1 / (largest acceptable error of state i)², R_jj = 1 / (largest input j)². Defaults:
 
-======================  ===========  ========================================================
-state / input           max          why
-======================  ===========  ========================================================
-x, y                    1 cm         the paper's flat-floor error is 3.3 cm; we aim well below
-θ                       1°           the paper's is 4.5°; the wheel gives fine torque cheaply
-ẋ, ẏ                    1 cm/s       same time scale as the position (1 s)
-θ̇                       1 °/s        same time scale as the heading (1 s)
-ω_w                     31.4 rad/s   half the 62.8 rad/s speed limit: the wheel's speed costs
-                                     (almost) nothing, only enough to bleed its momentum off
-                                     with the thrusters before it saturates
-τ                       1.44 N m     the wheel torque limit
-f_i                     f̄_i (10 N)   the thrust of a thruster
-======================  ===========  ========================================================
+==========  ==========  =============================================================
+quantity    max         why
+==========  ==========  =============================================================
+x, y        2 cm        well below the paper's 3.3 cm (flat) and 7.6 cm (floor map)
+θ           3°          below the paper's 4.5°; the wheel holds the heading finely
+ẋ, ẏ        5 cm/s      a looser velocity weight: the velocity estimate is the noisiest
+                        input of the law and one 0.1 s pulse is only 4.5 mm/s
+θ̇           10 °/s      likewise for the angular rate
+ω_w         31.4 rad/s  half the 62.8 rad/s speed limit: the wheel speed costs almost
+                        nothing, just enough to bleed momentum off with the thrusters
+                        before the wheel saturates
+τ           1.44 N m    the wheel torque limit
+f_i         f̄_i (10 N)  the thrust of the thruster
+==========  ==========  =============================================================
 
-With these the translational loop has a bandwidth of about 2 rad/s: the ~2 N force of a 10⁻³
-floor slope leaves a steady error of about 2 mm, and a position error of 1 cm asks for ~10 N
-(half a thruster pair), so the binary thrusters are not driven to chatter by millimetre-level
-estimation noise. The heading is held mostly by the wheel (cheap, continuous torque).
+What they give (ESA platform at rest, 10 Hz): a translational loop of about 2 rad/s with
+damping 0.8 (840 N/m and 700 N s/m per axis): the ~2 N of a 10⁻³ floor slope leaves ~3 mm,
+and millimetre-level estimation noise asks for 1–2 N, a fraction of a pulse per period.
+
+They were chosen on closed-loop runs of the planned 200 s circle (truth plant at 1 kHz, Σ∆
+modulator, binary thrusters, a Kalman filter on the paper's sensor noise): mean e_xy about
+2.4 mm on the flat floor and 3.5 mm on the default map (3.7 mm with a few per cent of mass,
+inertia and thrust error, 3° thruster misalignment and 20 ms valve delay), e_θ about 0.2°,
+about 5 firings/s. Tighter weights (1 cm, 1°, 1 cm/s, 1°/s) gain only a few tenths of a
+millimetre for 70 % more impulse: below ~2 mm the error is the limit cycle of the 1 N s
+pulses (4.5 mm/s each), not the gains. Every maximum is a ``controller:`` key
+(``max_position_error``, …); ``q``, ``r`` and ``qf`` set the diagonals directly.
 """
 
 from __future__ import annotations
@@ -54,6 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 from numpy.typing import ArrayLike, NDArray
 
 from flatfloor.control.trajectory import Trajectory
@@ -66,7 +76,7 @@ Array = NDArray[np.float64]
 
 _TICK_TOLERANCE = 1e-6
 """Fraction of a period by which a time may fall short of a tick and still count as that tick
-(so that t = 0.3 s, stored as 0.29999999999999999, selects tick 3 at 10 Hz)."""
+(at 10 Hz, t = 0.3 s gives 0.3 / 0.1 = 2.9999999999999996 in floating point: tick 3)."""
 
 _REST_TOLERANCE = 1e-9
 """Largest body velocity [m/s, rad/s] of a state that counts as at rest."""
@@ -111,24 +121,20 @@ def lqr_weights(platform: Platform, cfg: ControllerConfig) -> LqrWeights:
     bryson_q = 1.0 / np.array([pos, pos, ang, vel, vel, rate, cfg.max_wheel_speed_error]) ** 2
     bryson_r = 1.0 / np.concatenate(([max_torque], max_thrust)) ** 2
 
-    def diagonal(value: list[float] | None, default: Array | None, n: int, key: str) -> Array:
-        if value is None:
-            return default  # type: ignore[return-value]
+    def diagonal(value: list[float], n: int, key: str) -> Array:
         if len(value) != n:
             raise ValueError(f"controller.{key}: expected {n} values, got {len(value)}")
         return np.array(value, dtype=float)
 
-    q = diagonal(cfg.q, bryson_q, NX, "q")
-    r = diagonal(cfg.r, bryson_r, platform.nu, "r")
+    q = diagonal(cfg.q, NX, "q") if cfg.q is not None else bryson_q
+    r = diagonal(cfg.r, platform.nu, "r") if cfg.r is not None else bryson_r
     if np.any(r <= 0):
         raise ValueError("controller.r: every entry must be positive (R must be invertible)")
-    qf = diagonal(cfg.qf, None, NX, "qf") if cfg.qf is not None else None
+    qf = diagonal(cfg.qf, NX, "qf") if cfg.qf is not None else None
     return LqrWeights(q=q, r=r, qf=qf)
 
 
-def discretise(
-    a: ArrayLike, b: ArrayLike, period_s: float
-) -> tuple[Array, Array]:
+def discretise(a: ArrayLike, b: ArrayLike, period_s: float) -> tuple[Array, Array]:
     """Exact zero-order-hold discretisation of ẋ = A x + B u over ``period_s``.
 
     A_d = e^{A h} and B_d = ∫_0^h e^{A s} ds B from the exponential of the augmented matrix
@@ -145,32 +151,42 @@ def discretise(
 
     The platform's A is nilpotent (positions integrate velocities, velocities depend on the
     heading only), so the augmented matrix is too and its exponential series ends after a few
-    terms: it is then summed exactly, which is ~30 times faster than
-    :func:`scipy.linalg.expm` on a stack. Any other matrix goes to :func:`scipy.linalg.expm`.
+    terms: it is then summed exactly, which is ~10 times faster than
+    :func:`scipy.linalg.expm` on a stack. Any other A goes to :func:`scipy.linalg.expm`.
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    h = float(period_s)
+    series = _nilpotent_zoh(a, b, h)
+    if series is not None:
+        return series
     n, m = a.shape[-1], b.shape[-1]
     aug = np.zeros((*a.shape[:-2], n + m, n + m))
-    aug[..., :n, :n] = a * period_s
-    aug[..., :n, n:] = b * period_s
-    out = _nilpotent_expm(aug)
-    if out is None:
-        out = scipy.linalg.expm(aug)
+    aug[..., :n, :n] = a * h
+    aug[..., :n, n:] = b * h
+    out = scipy.linalg.expm(aug)
     return out[..., :n, :n], out[..., :n, n:]
 
 
-def _nilpotent_expm(m: Array) -> Array | None:
-    """exp(m) by its power series if m is (exactly, in floating point) nilpotent, else None."""
-    size = m.shape[-1]
-    out = np.broadcast_to(np.eye(size), m.shape).copy()
-    term = m
-    for k in range(1, size + 1):
-        if not term.any():
-            return out
-        out += term
-        term = (term @ m) / (k + 1)
-    return out if not term.any() else None
+def _nilpotent_zoh(a: Array, b: Array, h: float) -> tuple[Array, Array] | None:
+    """The augmented exponential's series when A is nilpotent, else None.
+
+    The powers of [[A, B], [0, 0]] h are [[Aᵏ hᵏ, Aᵏ⁻¹ B hᵏ], [0, 0]], so
+    A_d = Σ Aᵏ hᵏ / k! and B_d = Σ Aᵏ hᵏ⁺¹ / (k + 1)! · B; both sums end once a power of A is
+    exactly zero (at the latest at k = n for an n × n nilpotent A).
+    """
+    n = a.shape[-1]
+    eye = np.broadcast_to(np.eye(n), a.shape)
+    a_d = eye.copy()
+    phi = eye * h
+    power = eye  # A^k h^k / k!
+    for k in range(1, n + 1):
+        power = (power @ a) * (h / k)
+        if not power.any():
+            return a_d, phi @ b
+        a_d = a_d + power
+        phi = phi + power * (h / (k + 1))
+    return None
 
 
 def _gain(a: Array, b: Array, p: Array, r: Array) -> Array:
@@ -184,10 +200,18 @@ def riccati_backward(
 ) -> tuple[Array, Array]:
     """The discrete Riccati recursion backwards over a stack of systems.
 
+    ``K_k = (R + BᵀPB)⁻¹ BᵀPA`` and ``P_k = Q + Aᵀ P (A − B K_k)`` with P = P_{k+1}, computed
+    in the equivalent form (R invertible, by the matrix inversion lemma)::
+
+        X_k = (I + P G_k)⁻¹ P A,   G_k = B R⁻¹ Bᵀ,   P_k = Q + Aᵀ X_k,   K_k = R⁻¹ Bᵀ X_k
+
+    so that the sequential loop only solves n × n systems and every K_k comes afterwards from
+    one stacked product.
+
     Parameters
     ----------
     a_d : shape (M, n, n); b_d : shape (M, n, m) — the discrete system of each step
-    q : shape (n, n); r : shape (m, m) — stage weights
+    q : shape (n, n); r : shape (m, m), positive definite — stage weights
     p_final : shape (n, n) — terminal weight P_M
 
     Returns
@@ -195,18 +219,24 @@ def riccati_backward(
     gains : shape (M, m, n) — K_k
     p0 : shape (n, n) — P_0, the cost-to-go at the first step
     """
-    steps = a_d.shape[0]
-    gains = np.empty((steps, b_d.shape[2], a_d.shape[1]))
+    steps, n = a_d.shape[0], a_d.shape[1]
+    r_inv_bt = np.linalg.solve(r, np.swapaxes(b_d, 1, 2))  # R⁻¹ Bᵀ, shape (M, m, n)
+    g = b_d @ r_inv_bt  # B R⁻¹ Bᵀ, shape (M, n, n)
+    x = np.empty((steps, n, n))
+    eye = np.eye(n)
+    gesv = scipy.linalg.lapack.dgesv  # LAPACK directly: a third of np.linalg.solve's overhead
     p = np.array(p_final, dtype=float)
     for k in range(steps - 1, -1, -1):
-        a, b = a_d[k], b_d[k]
-        pa = p @ a
-        pb = p @ b
-        kk = np.linalg.solve(r + b.T @ pb, pb.T @ a)
-        p = q + a.T @ pa - (a.T @ pb) @ kk
-        p = 0.5 * (p + p.T)
-        gains[k] = kk
-    return gains, p
+        a = a_d[k]
+        _, _, xk, info = gesv(eye + p @ g[k], p @ a)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"Riccati step {k}: singular I + P G (info {info})")
+        p = a.T @ xk
+        p += p.T
+        p *= 0.5
+        p += q
+        x[k] = xk
+    return r_inv_bt @ x, p
 
 
 def is_rest(x: ArrayLike) -> bool:
@@ -244,6 +274,8 @@ class TVLQR:
         hold_input: Array,
         hold_gain: Array,
         hold_cost: Array,
+        tick_states: Array | None = None,
+        tick_inputs: Array | None = None,
     ) -> None:
         self.trajectory = trajectory
         self.platform = platform
@@ -255,10 +287,15 @@ class TVLQR:
         self.hold_input = hold_input
         self.hold_gain = hold_gain
         self.hold_cost = hold_cost
-        for arr in (times, gains, hold_state, hold_input, hold_gain, hold_cost):
+        # the reference at the ticks (where step is normally called), evaluated once
+        self._tick_x = trajectory.state(times) if tick_states is None else tick_states
+        self._tick_u = trajectory.input(times) if tick_inputs is None else tick_inputs
+        for arr in (times, gains, hold_state, hold_input, hold_gain, hold_cost, self._tick_x,
+                    self._tick_u):
             arr.setflags(write=False)
         self._t0 = float(times[0])
         self._m = int(times.size)
+        self._on_tick = _TICK_TOLERANCE * self.period_s
 
     def tick(self, t: float) -> int:
         """Index of the gain applied at time t: the tick at or before t, clamped to 0 before
@@ -271,6 +308,8 @@ class TVLQR:
         k = self.tick(t)
         if k >= self._m:
             return self.hold_state, self.hold_input, self.hold_gain
+        if abs(t - self.times[k]) <= self._on_tick:
+            return self._tick_x[k], self._tick_u[k], self.gains[k]
         return self.trajectory.state(t), self.trajectory.input(t), self.gains[k]
 
     def step(self, t: float, x_hat: ArrayLike) -> Array:
@@ -351,4 +390,4 @@ def tvlqr(
     a_d, b_d = discretise(a_c, b_c, h)
     p_final = np.diag(w.qf) if w.qf is not None else p_hold
     gains, _ = riccati_backward(a_d, b_d, q, r, p_final)
-    return TVLQR(trajectory, platform, h, times, gains, w, x_f, u_f, k_hold, p_hold)
+    return TVLQR(trajectory, platform, h, times, gains, w, x_f, u_f, k_hold, p_hold, xs, us)

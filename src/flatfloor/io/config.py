@@ -152,14 +152,14 @@ class ControllerConfig(Section):
     # Bryson's rule (used where q / r are not given): Q_ii = 1 / max_error_i², R_jj = 1 /
     # max_input_j². See flatfloor.control.tvlqr for why these values.
     max_position_error: Positive = Field(
-        0.01, description="Bryson: acceptable x, y error [m]"
+        0.02, description="Bryson: acceptable x, y error [m]"
     )
-    max_heading_error_deg: Positive = Field(1.0, description="Bryson: acceptable θ error [deg]")
+    max_heading_error_deg: Positive = Field(3.0, description="Bryson: acceptable θ error [deg]")
     max_velocity_error: Positive = Field(
-        0.01, description="Bryson: acceptable ẋ, ẏ error [m/s]"
+        0.05, description="Bryson: acceptable ẋ, ẏ error [m/s]"
     )
     max_angular_rate_error_deg: Positive = Field(
-        1.0, description="Bryson: acceptable θ̇ error [deg/s]"
+        10.0, description="Bryson: acceptable θ̇ error [deg/s]"
     )
     max_wheel_speed_error: Positive = Field(
         31.4, description="Bryson: acceptable wheel speed error [rad/s] (half the limit)"
@@ -187,11 +187,11 @@ class ModulatorConfig(Section):
     min_off: NonNegative = 0.2
     # PWPF (type "pwpf"): first-order filter K_m/(τ_m s + 1) on the normalised error
     # (request/f̄ − valve), Schmitt trigger on at pwpf_on, off at pwpf_off
-    pwpf_gain: Positive = Field(4.0, description="PWPF filter gain K_m")
-    pwpf_time_constant: Positive = Field(0.5, description="PWPF filter time constant τ_m [s]")
-    pwpf_on: Positive = Field(0.4, description="PWPF Schmitt trigger on threshold")
+    pwpf_gain: Positive = Field(16.0, description="PWPF filter gain K_m")
+    pwpf_time_constant: Positive = Field(1.0, description="PWPF filter time constant τ_m [s]")
+    pwpf_on: Positive = Field(0.5, description="PWPF Schmitt trigger on threshold")
     pwpf_off: NonNegative = Field(0.1, description="PWPF Schmitt trigger off threshold")
-    # PWM (type "pwm"): duty cycle request/f̄ over a fixed window, on at the window's start
+    # PWM (type "pwm"): duty cycle request/f̄ over a fixed window, on first then off
     pwm_window: Positive = Field(1.0, description="PWM window [s]")
 
 
