@@ -148,7 +148,9 @@ class ControllerConfig(Section):
     rate: Positive = Field(10.0, description="controller rate [Hz]")
     q: list[NonNegative] | None = Field(None, description="diagonal of Q; default Bryson")
     r: list[NonNegative] | None = Field(None, description="diagonal of R; default Bryson")
-    qf: list[NonNegative] | None = Field(None, description="diagonal of Q_f; default Q")
+    qf: list[NonNegative] | None = Field(
+        None, description="diagonal of Q_f; default: the hold controller's cost-to-go"
+    )
     # Bryson's rule (used where q / r are not given): Q_ii = 1 / max_error_i², R_jj = 1 /
     # max_input_j². See flatfloor.control.tvlqr for why these values.
     max_position_error: Positive = Field(
