@@ -180,8 +180,13 @@ class ControllerNode(Node):
             return {}
         t = t_ns / NS_PER_S
         u = self.controller.step(t, est.x)  # type: ignore[attr-defined]
-        tt = min(t, self.trajectory.tf)
-        ref = ReferenceState(t_ns, self.trajectory.state(tt), self.trajectory.input(tt))
+        reference = getattr(self.controller, "reference", None)
+        if reference is not None:  # the controller's own (cached) reference
+            x_ref, u_ref = reference(t)[:2]
+        else:
+            tt = min(t, self.trajectory.tf)
+            x_ref, u_ref = self.trajectory.state(tt), self.trajectory.input(tt)
+        ref = ReferenceState(t_ns, np.asarray(x_ref), np.asarray(u_ref))
         return {"request": ControlRequest(t_ns, np.asarray(u, dtype=float)), "reference": ref}
 
 
