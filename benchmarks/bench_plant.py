@@ -81,6 +81,20 @@ def bench_kernel() -> None:
         )
 
 
+def bench_loop() -> None:
+    """The coast scenario's loop in one process: plant, sensors and recorder, no outputs."""
+    from flatfloor.scenarios import run_scenario
+
+    print(f"coast scenario loop in-process, {SIM_S:.0f} s (plant + sensors + recorder)")
+    for floor in ("flat", "default"):
+        cfg = load_config(overrides=[f"floor.map={floor}", f"scenario.duration={SIM_S}",
+                                     "scenario.initial_state=[0.5,1.5,0,0,0,0,0]"])
+        fl = load_floor(cfg.floor)
+        run_scenario("coast", cfg, fl)
+        t = best_of(lambda c=cfg, f=fl: run_scenario("coast", c, f))
+        print(f"  {floor:8s} {t:.3f} s = {SIM_S / t:6.0f}x real time")
+
+
 def bench_cli() -> None:
     print(f"flatfloor run coast, {SIM_S:.0f} s, CLI process (start-up + outputs included)")
     with tempfile.TemporaryDirectory() as tmp:
@@ -126,4 +140,5 @@ def bench_cli() -> None:
 if __name__ == "__main__":
     print(machine())
     bench_kernel()
+    bench_loop()
     bench_cli()

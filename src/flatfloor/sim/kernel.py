@@ -98,8 +98,25 @@ def floor_wrench(
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
+def _rotate(s: float, c: float, delta: float) -> tuple[float, float]:
+    """(sin, cos) of θ + δ from those of θ. For the small δ of a stage (|δ| < 0.01 rad) the
+    Taylor series of sin δ and cos δ is exact to double precision and saves the library
+    calls; larger δ falls back to them."""
+    if abs(delta) < 0.01:
+        d2 = delta * delta
+        sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+    else:
+        sd = math.sin(delta)
+        cd = math.cos(delta)
+    return s * cd + c * sd, c * cd - s * sd
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _stage(
     xs,
+    s,
+    c,
     ur,
     mass,
     inertia,
@@ -118,8 +135,6 @@ def _stage(
     ny,
     flat,
 ):  # pragma: no cover - compiled
-    s = math.sin(xs[2])
-    c = math.cos(xs[2])
     tau, tw, sat = wheel_torque(ur[0], xs[6], tlim, wlim, visc, coul)
     fx = fy = tz = 0.0
     if not flat:
@@ -184,7 +199,11 @@ def advance(
     """
     a0, a1, a2, a3, a4, a5, a6 = x[0], x[1], x[2], x[3], x[4], x[5], x[6]
     h = 0.5 * dt
+    w = dt / 6.0
     saturated = 0
+    s0 = math.sin(a2)
+    c0 = math.cos(a2)
+    # fmt: off
     for k in range(u_steps.shape[0]):
         fbx = 0.0
         fby = 0.0
@@ -195,117 +214,26 @@ def advance(
             fby += wrench[1, j] * f
             tb += wrench[2, j] * f
         ur = (u_steps[k, 0], fbx, fby, tb)
-        xa = (a0, a1, a2, a3, a4, a5, a6)
-        k1, sat = _stage(
-            xa,
-            ur,
-            mass,
-            inertia,
-            wheel_inertia,
-            torque_limit,
-            speed_limit,
-            visc,
-            coul,
-            pads,
-            coeffs,
-            x0,
-            y0,
-            inv_dx,
-            inv_dy,
-            nx,
-            ny,
-            flat,
-        )
+        k1, sat = _stage((a0, a1, a2, a3, a4, a5, a6), s0, c0, ur, mass, inertia,
+                         wheel_inertia, torque_limit, speed_limit, visc, coul, pads, coeffs,
+                         x0, y0, inv_dx, inv_dy, nx, ny, flat)
         if sat:
             saturated += 1
-        xb = (
-            a0 + h * k1[0],
-            a1 + h * k1[1],
-            a2 + h * k1[2],
-            a3 + h * k1[3],
-            a4 + h * k1[4],
-            a5 + h * k1[5],
-            a6 + h * k1[6],
-        )
-        k2, _ = _stage(
-            xb,
-            ur,
-            mass,
-            inertia,
-            wheel_inertia,
-            torque_limit,
-            speed_limit,
-            visc,
-            coul,
-            pads,
-            coeffs,
-            x0,
-            y0,
-            inv_dx,
-            inv_dy,
-            nx,
-            ny,
-            flat,
-        )
-        xc = (
-            a0 + h * k2[0],
-            a1 + h * k2[1],
-            a2 + h * k2[2],
-            a3 + h * k2[3],
-            a4 + h * k2[4],
-            a5 + h * k2[5],
-            a6 + h * k2[6],
-        )
-        k3, _ = _stage(
-            xc,
-            ur,
-            mass,
-            inertia,
-            wheel_inertia,
-            torque_limit,
-            speed_limit,
-            visc,
-            coul,
-            pads,
-            coeffs,
-            x0,
-            y0,
-            inv_dx,
-            inv_dy,
-            nx,
-            ny,
-            flat,
-        )
-        xd = (
-            a0 + dt * k3[0],
-            a1 + dt * k3[1],
-            a2 + dt * k3[2],
-            a3 + dt * k3[3],
-            a4 + dt * k3[4],
-            a5 + dt * k3[5],
-            a6 + dt * k3[6],
-        )
-        k4, _ = _stage(
-            xd,
-            ur,
-            mass,
-            inertia,
-            wheel_inertia,
-            torque_limit,
-            speed_limit,
-            visc,
-            coul,
-            pads,
-            coeffs,
-            x0,
-            y0,
-            inv_dx,
-            inv_dy,
-            nx,
-            ny,
-            flat,
-        )
-        w = dt / 6.0
+        sb, cb = _rotate(s0, c0, h * k1[2])
+        k2, _ = _stage((a0 + h * k1[0], a1 + h * k1[1], a2 + h * k1[2], a3 + h * k1[3],
+                        a4 + h * k1[4], a5 + h * k1[5], a6 + h * k1[6]), sb, cb, ur, mass,
+                       inertia, wheel_inertia, torque_limit, speed_limit, visc, coul, pads,
+                       coeffs, x0, y0, inv_dx, inv_dy, nx, ny, flat)
+        sc, cc = _rotate(s0, c0, h * k2[2])
+        k3, _ = _stage((a0 + h * k2[0], a1 + h * k2[1], a2 + h * k2[2], a3 + h * k2[3],
+                        a4 + h * k2[4], a5 + h * k2[5], a6 + h * k2[6]), sc, cc, ur, mass,
+                       inertia, wheel_inertia, torque_limit, speed_limit, visc, coul, pads,
+                       coeffs, x0, y0, inv_dx, inv_dy, nx, ny, flat)
+        sd, cd = _rotate(s0, c0, dt * k3[2])
+        k4, _ = _stage((a0 + dt * k3[0], a1 + dt * k3[1], a2 + dt * k3[2], a3 + dt * k3[3],
+                        a4 + dt * k3[4], a5 + dt * k3[5], a6 + dt * k3[6]), sd, cd, ur, mass,
+                       inertia, wheel_inertia, torque_limit, speed_limit, visc, coul, pads,
+                       coeffs, x0, y0, inv_dx, inv_dy, nx, ny, flat)
         a0 += w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
         a1 += w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
         a2 += w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
@@ -313,6 +241,9 @@ def advance(
         a4 += w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
         a5 += w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
         a6 += w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6])
+        s0 = math.sin(a2)
+        c0 = math.cos(a2)
+    # fmt: on
     return np.array([a0, a1, a2, a3, a4, a5, a6]), saturated
 
 
