@@ -34,7 +34,9 @@ ROWS = [
 def run(scenario: str, args: list[str], seed: int, out: Path) -> dict[str, float]:
     cmd = [sys.executable, "-m", "flatfloor.cli", "run", scenario, *args, "--seed", str(seed),
            "--out", str(out)]
-    subprocess.run(cmd, check=True, capture_output=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
     return json.loads((out / "metrics.json").read_text())
 
 
