@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -27,8 +28,12 @@ from flatfloor.model.platform import Platform
 from flatfloor.runtime.node import Executor, period_from_rate, seconds_to_ns
 
 if TYPE_CHECKING:
+    from flatfloor.control.allocation import Allocator
     from flatfloor.control.trajectory import Trajectory
+    from flatfloor.runtime.node import Node
+    from flatfloor.runtime.plugins import RoleClasses
     from flatfloor.sim.floor import FloorMap
+    from flatfloor.sim.plant import PlantStats
 
 SCENARIOS = ("circle", "line", "semicircle", "coast")
 COAST_DURATION_S = 60.0
@@ -90,6 +95,31 @@ def ballistic_reference(x0: np.ndarray, t: np.ndarray) -> np.ndarray:
     return ref
 
 
+def run_events(*nodes: object, gap_s: float = 1.0) -> list[dict[str, object]]:
+    """Everything the nodes logged during the run (faults, saturation, …), in time order.
+
+    Repeats of one event from one source less than ``gap_s`` apart are merged into one entry
+    with ``count`` and ``until`` [s]."""
+    raw: list[dict[str, object]] = []
+    for node in nodes:
+        raw.extend(getattr(node, "events", []))
+    raw.sort(key=lambda e: float(e["t"]))  # type: ignore[arg-type]
+    merged: list[dict[str, object]] = []
+    last: dict[tuple[object, object], dict[str, object]] = {}
+    for e in raw:
+        key = (e["source"], e["event"])
+        prev = last.get(key)
+        t = float(e["t"])  # type: ignore[arg-type]
+        if prev is not None and t - float(prev["until"]) <= gap_s:  # type: ignore[arg-type]
+            prev["count"] = int(prev["count"]) + 1  # type: ignore[call-overload]
+            prev["until"] = t
+            continue
+        entry = {**e, "count": 1, "until": t}
+        merged.append(entry)
+        last[key] = entry
+    return merged
+
+
 def run_coast(cfg: Config, floor: FloorMap) -> RunOutcome:
     """Run the ``coast`` scenario in one process, lock-step."""
     from flatfloor.runtime.recorder import Recorder
@@ -112,14 +142,17 @@ def run_coast(cfg: Config, floor: FloorMap) -> RunOutcome:
     for node in (mocap, encoder, recorder, plant):
         ex.add(node)
     ex.reset(0)
-    ex.run(duration_ns + 1)
+    ex.run(duration_ns + 1, stop=lambda: plant.left_floor)
 
     result = recorder.result()
     result.x_ref[:] = ballistic_reference(np.array(cfg.scenario.initial_state), result.t)
-    result.meta.update(scenario="coast", seed=cfg.seed, mocap_dropped=mocap.dropped)
+    result.meta.update(
+        scenario="coast", seed=cfg.seed, mocap_dropped=mocap.dropped,
+        events=run_events(plant, mocap),
+    )
     metrics = compute_metrics(
         result,
-        duration_s=duration,
+        duration_s=min(duration, float(result.t[-1])),
         valve_open_s=plant.stats.valve_open_s,
         impulse_Ns=plant.stats.impulse_Ns,
         wheel_saturated_s=plant.stats.wheel_saturated_s,
@@ -153,63 +186,196 @@ def plan_mission(m: Mission, cfg: Config) -> tuple[Trajectory, float]:
     return traj, plan_time
 
 
-def run_tracking(name: str, cfg: Config, floor: FloorMap) -> RunOutcome:
-    """Plan and track a scenario in one process, lock-step."""
+TRACKING_NODES = (
+    "mocap", "wheel_encoder", "observer", "planner", "controller", "modulator", "recorder",
+    "plant",
+)
+"""The nodes of a tracking run, in the order they step within a tick (the paper's Figure 3:
+sensors → observer → controller → modulator, the recorder, then the plant)."""
+
+
+@dataclass(frozen=True)
+class TrackingSetup:
+    """What every node of a tracking run is built from (the same in every runtime).
+
+    Attributes
+    ----------
+    name : the scenario
+    cfg : the run's configuration
+    mission : what the planner is asked for
+    duration_s : the run length [s]
+    period_ns : the controller period [ns] (observer, controller, modulator, recorder)
+    plant_period_ns : the plant's period [ns]: the finest of the controller's and the motion
+        capture's
+    model : the controller's platform model
+    roles : the implementation of each role (``controller.type`` …)
+    """
+
+    name: str
+    cfg: Config
+    mission: Mission
+    duration_s: float
+    period_ns: int
+    plant_period_ns: int
+    model: Platform
+    roles: RoleClasses
+
+    @property
+    def duration_ns(self) -> int:
+        return seconds_to_ns(self.duration_s)
+
+    @property
+    def period_s(self) -> float:
+        return self.period_ns / 1e9
+
+    @property
+    def metrics_duration_s(self) -> float:
+        """The span the tracking errors are taken over: the run, at most the plan."""
+        return min(self.duration_s, self.mission.planned_duration)
+
+
+def tracking_setup(name: str, cfg: Config) -> TrackingSetup:
+    """Check the run's roles (a one-line :class:`~flatfloor.errors.ConfigError` if one does
+    not fit) and gather what its nodes are built from."""
+    from flatfloor.runtime.plugins import resolve_roles
+
+    roles = resolve_roles(cfg)
+    period = period_from_rate(cfg.controller.rate)
+    return TrackingSetup(
+        name=name,
+        cfg=cfg,
+        mission=mission(name, cfg),
+        duration_s=scenario_duration(name, cfg),
+        period_ns=period,
+        plant_period_ns=math.gcd(period, period_from_rate(cfg.sensors.rate)),
+        model=Platform.from_config(cfg.platform),
+        roles=roles,
+    )
+
+
+def build_tracking_nodes(
+    setup: TrackingSetup,
+    *,
+    trajectory: Trajectory | None = None,
+    floor: FloorMap | None = None,
+    only: tuple[str, ...] = TRACKING_NODES,
+) -> dict[str, Node]:
+    """Build the nodes of a tracking run (all of them, or those named in ``only``), in the
+    order of :data:`TRACKING_NODES`.
+
+    Both runtimes build their nodes here: the in-process one all of them, each process of the
+    Zenoh runtime its own. ``trajectory`` (the plan) is needed by the planner, the observer
+    (its initial estimate) and the plant (its start); ``floor`` by the plant.
+    """
     from flatfloor.control.allocation import allocator_for
-    from flatfloor.control.modulators import make_modulator
     from flatfloor.control.nodes import ControllerNode, ModulatorNode, ObserverNode, PlannerNode
-    from flatfloor.control.observer import KalmanFilter
-    from flatfloor.control.tvlqr import tvlqr
     from flatfloor.runtime.recorder import ALL_PORTS, Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
 
-    wall0 = time.perf_counter()
-    m = mission(name, cfg)
-    traj, plan_time = plan_mission(m, cfg)
-    duration = scenario_duration(name, cfg)
-    model = Platform.from_config(cfg.platform)
-    period = period_from_rate(cfg.controller.rate)
-    h = period / 1e9
+    unknown = set(only) - set(TRACKING_NODES)
+    if unknown:
+        raise ValueError(f"no tracking node named {sorted(unknown)[0]!r}")
+    cfg, model, roles = setup.cfg, setup.model, setup.roles
+    period, h = setup.period_ns, setup.period_s
 
+    def start() -> np.ndarray:
+        if trajectory is None:
+            raise ValueError("the planner, the observer and the plant need the trajectory")
+        return trajectory.x[0].copy()
+
+    nodes: dict[str, Node] = {}
     mocap_rng, wheel_rng = sensor_rngs(cfg.seed)
-    mocap = MotionCapture(cfg.sensors, mocap_rng)
-    encoder = WheelEncoderSensor(cfg.sensors, wheel_rng)
-    x_start = traj.x[0].copy()
-    observer = ObserverNode(
-        KalmanFilter(model, h, cfg.sensors, cfg.observer), model, x_start, period
-    )
-    planner = PlannerNode(traj, period)
-    controller = ControllerNode(lambda tr: tvlqr(tr, model, cfg.controller, h), period)
-    allocator = allocator_for(model)
-    modulator = ModulatorNode(
-        make_modulator(cfg.modulator, model.forces, h), lambda u: allocator.solve(u).u, model,
-        period,
-    )
-    duration_ns = seconds_to_ns(duration)
-    recorder = Recorder(period, duration_ns // period + 1, model.n_thrusters, tuple(ALL_PORTS))
-    plant = Plant.from_config(cfg, floor, math.gcd(period, mocap.period_ns))
-    plant.x0 = x_start
+    for name in TRACKING_NODES:
+        if name not in only:
+            continue
+        if name == "mocap":
+            nodes[name] = MotionCapture(cfg.sensors, mocap_rng)
+        elif name == "wheel_encoder":
+            nodes[name] = WheelEncoderSensor(cfg.sensors, wheel_rng)
+        elif name == "observer":
+            observer = roles.make_observer(model, h, cfg.sensors, cfg.observer)
+            nodes[name] = ObserverNode(observer, model, start(), period)
+        elif name == "planner":
+            assert trajectory is not None, "the planner node needs the trajectory"
+            nodes[name] = PlannerNode(trajectory, period)
+        elif name == "controller":
+            nodes[name] = ControllerNode(
+                lambda tr: roles.make_controller(tr, model, cfg.controller, h), period
+            )
+        elif name == "modulator":
+            nodes[name] = ModulatorNode(
+                roles.make_modulator(model.forces, h, cfg.modulator),
+                _allocation(allocator_for(model)), model, period,
+            )
+        elif name == "recorder":
+            nodes[name] = Recorder(
+                period, setup.duration_ns // period + 1, model.n_thrusters, tuple(ALL_PORTS)
+            )
+        elif name == "plant":
+            if floor is None:
+                raise ValueError("the plant needs the floor")
+            plant = Plant.from_config(cfg, floor, setup.plant_period_ns)
+            plant.x0 = start()
+            nodes[name] = plant
+    return nodes
 
-    ex = Executor()
-    for node in (mocap, encoder, observer, planner, controller, modulator, recorder, plant):
-        ex.add(node)
-    ex.reset(0)
-    ex.run(duration_ns + 1)
 
-    result = recorder.result()
-    result.meta.update(scenario=name, seed=cfg.seed, mocap_dropped=mocap.dropped)
+def _allocation(allocator: Allocator) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda u: allocator.solve(u).u
+
+
+def tracking_outcome(
+    setup: TrackingSetup,
+    result: SimResult,
+    plant_stats: PlantStats,
+    *,
+    wall_time_s: float,
+    plan_time_s: float,
+    trajectory: Trajectory | None,
+    **meta: Any,
+) -> RunOutcome:
+    """The outcome of a tracking run (whole or cut short) from what its nodes recorded."""
+    result.meta.update(scenario=setup.name, seed=setup.cfg.seed, **meta)
+    duration = min(setup.metrics_duration_s, float(result.t[-1])) if len(result.t) else 0.0
     metrics = compute_metrics(
         result,
-        duration_s=min(duration, m.planned_duration),
-        valve_open_s=plant.stats.valve_open_s,
-        impulse_Ns=plant.stats.impulse_Ns,
-        wheel_saturated_s=plant.stats.wheel_saturated_s,
-        wall_time_s=time.perf_counter() - wall0,
-        plan_time_s=plan_time,
+        duration_s=duration,
+        valve_open_s=plant_stats.valve_open_s,
+        impulse_Ns=plant_stats.impulse_Ns,
+        wheel_saturated_s=plant_stats.wheel_saturated_s,
+        wall_time_s=wall_time_s,
+        plan_time_s=plan_time_s,
     )
-    result.meta["trajectory"] = traj
+    result.meta["trajectory"] = trajectory
     return RunOutcome(result, metrics)
+
+
+def run_tracking(name: str, cfg: Config, floor: FloorMap) -> RunOutcome:
+    """Plan and track a scenario in one process, lock-step."""
+    from flatfloor.runtime.recorder import Recorder
+    from flatfloor.sim.plant import Plant
+    from flatfloor.sim.sensors import MotionCapture
+
+    wall0 = time.perf_counter()
+    setup = tracking_setup(name, cfg)
+    traj, plan_time = plan_mission(setup.mission, cfg)
+    nodes = build_tracking_nodes(setup, trajectory=traj, floor=floor)
+    plant, mocap, recorder = nodes["plant"], nodes["mocap"], nodes["recorder"]
+    assert isinstance(plant, Plant) and isinstance(mocap, MotionCapture)
+    assert isinstance(recorder, Recorder)
+
+    ex = Executor()
+    for node in nodes.values():
+        ex.add(node)
+    ex.reset(0)
+    ex.run(setup.duration_ns + 1, stop=lambda: plant.left_floor)
+
+    return tracking_outcome(
+        setup, recorder.result(), plant.stats,
+        wall_time_s=time.perf_counter() - wall0, plan_time_s=plan_time, trajectory=traj,
+        mocap_dropped=mocap.dropped, events=run_events(plant, mocap, nodes["observer"]),
+    )
 
 
 def check_start_on_floor(cfg: Config) -> None:

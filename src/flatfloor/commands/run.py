@@ -24,6 +24,8 @@ def run_run(args: argparse.Namespace) -> int:
     outcome = run_scenario(args.scenario, cfg, floor)
     write_timeseries(out / "timeseries.csv", outcome.result)
     write_json(out / "metrics.json", outcome.metrics)
+    events = outcome.result.meta.get("events", [])
+    write_json(out / "events.json", events)
     from flatfloor.analysis.figures import save_figures
 
     save_figures(outcome.result, out / "figures", cfg.plant.wheel_speed_limit)
@@ -32,5 +34,8 @@ def run_run(args: argparse.Namespace) -> int:
         f"{k} {m[k]:.4g}" for k in ("e_xy_m", "e_theta_deg", "wall_time_s") if m[k] is not None
     )
     print(f"{args.scenario}: {summary}")
+    if events:
+        print(f"{len(events)} events (faults, saturation, …) in {out}/events.json; first: "
+              f"t={events[0]['t']:.1f} s {events[0]['source']}: {events[0]['event']}")
     print(f"wrote {out}/metrics.json, {out}/timeseries.csv, {out}/figures/*.png")
     return 0

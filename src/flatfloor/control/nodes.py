@@ -8,6 +8,11 @@ Data flow within a controller tick t: the observer fuses the latest measurement 
 commands sent at the previous tick → the controller computes the continuous request of the
 relaxed model about the planned trajectory → the modulator allocates it to the thrusters and
 turns it into valve commands held until the next tick.
+
+The wrappers take any implementation of their role (the protocols of
+:mod:`flatfloor.runtime.plugins`, chosen by ``controller.type``, ``observer.type`` and
+``modulator.type``); an implementation whose output has the wrong shape ends the run with a
+one-line :class:`~flatfloor.errors.ConfigError` naming the role.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.control.trajectory import Trajectory
+from flatfloor.errors import ConfigError
 from flatfloor.model.platform import Platform
 from flatfloor.runtime.messages import (
     ControlRequest,
@@ -31,6 +37,17 @@ from flatfloor.runtime.messages import (
     WheelEncoder,
 )
 from flatfloor.runtime.node import NS_PER_S, Node, Port
+from flatfloor.runtime.plugins import Controller, Modulator, Observer
+
+
+def _checked(
+    value: object, shape: tuple[int, ...], what: str, dtype: type = float
+) -> NDArray[np.float64]:
+    """``value`` as an array of ``shape``, or a one-line error naming the implementation."""
+    arr = np.asarray(value, dtype=dtype)
+    if arr.shape != shape:
+        raise ConfigError(f"{what} returned shape {arr.shape}, expected {shape}")
+    return arr
 
 
 def trajectory_message(stamp_ns: int, traj: Trajectory) -> PlannedTrajectory:
@@ -75,8 +92,8 @@ class ObserverNode(Node):
 
     Parameters
     ----------
-    observer : object with ``reset(x0, P0, t0)`` and ``step(t, y, y_time, u_sent) -> x̂`` and
-        a covariance ``P``
+    observer : any :class:`~flatfloor.runtime.plugins.Observer`: ``reset(x0, P0, t0)``,
+        ``step(t, y, y_time, u_sent) -> x̂``, the estimate ``x`` and its covariance ``P``
     platform : the controller's model (forces of the thrusters)
     x0 : initial estimate, shape (7,)
     period_ns : node period [ns]
@@ -92,7 +109,7 @@ class ObserverNode(Node):
     outputs = {"estimate": Port("/observer/estimate", StateEstimate)}
 
     def __init__(
-        self, observer: object, platform: Platform, x0: NDArray[np.float64], period_ns: int
+        self, observer: Observer, platform: Platform, x0: NDArray[np.float64], period_ns: int
     ) -> None:
         from flatfloor.control.observer import MeasurementSync
 
@@ -103,14 +120,19 @@ class ObserverNode(Node):
         self._sync = MeasurementSync()
 
     def reset(self, t_ns: int) -> dict[str, Message]:
-        self.observer.reset(self.x0, None, t_ns / NS_PER_S)  # type: ignore[attr-defined]
+        self.observer.reset(self.x0, None, t_ns / NS_PER_S)
         self._sync.reset()
         self.missed = 0
+        self.events: list[dict[str, object]] = []
+        self._counts = (0, 0)
         return {"estimate": self._estimate(t_ns)}
 
     def _estimate(self, t_ns: int) -> StateEstimate:
         obs = self.observer
-        return StateEstimate(t_ns, np.array(obs.x), np.array(obs.P))  # type: ignore[attr-defined]
+        what = f"observer.type: {type(obs).__name__}"
+        x = np.array(_checked(obs.x, (7,), f"{what}.x"))
+        p = np.array(_checked(obs.P, (7, 7), f"{what}.P"))
+        return StateEstimate(t_ns, x, p)
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
         u = np.zeros(self.platform.nu)
@@ -129,7 +151,19 @@ class ObserverNode(Node):
         )
         if y is None:
             self.missed += 1
-        self.observer.step(t_ns / NS_PER_S, y, y_time, u)  # type: ignore[attr-defined]
+        self.observer.step(t_ns / NS_PER_S, y, y_time, u)
+        counts = (
+            int(getattr(self.observer, "rejected", 0)),
+            int(getattr(self.observer, "reinitialised", 0)),
+        )
+        if counts != self._counts:
+            what = (
+                "estimate re-initialised from the measurements after repeated rejections"
+                if counts[1] > self._counts[1]
+                else "measurement rejected by the innovation gate"
+            )
+            self.events.append({"t": t_ns / NS_PER_S, "source": self.name, "event": what})
+            self._counts = counts
         return {"estimate": self._estimate(t_ns)}
 
 
@@ -142,8 +176,10 @@ class ControllerNode(Node):
 
     Parameters
     ----------
-    make_controller : builds a controller (``step(t, x̂) -> u``) for a trajectory; called
-        whenever a new trajectory arrives
+    make_controller : builds a :class:`~flatfloor.runtime.plugins.Controller`
+        (``step(t, x̂) -> u``) for a trajectory; called whenever a new trajectory arrives.
+        A controller with a ``reference(t) -> (x_ref, u_ref, …)`` method publishes that as
+        the reference; others publish the trajectory at t
     period_ns : node period [ns]
     """
 
@@ -157,13 +193,15 @@ class ControllerNode(Node):
         "reference": Port("/controller/reference", ReferenceState),
     }
 
-    def __init__(self, make_controller: Callable[[Trajectory], object], period_ns: int) -> None:
+    def __init__(
+        self, make_controller: Callable[[Trajectory], Controller], period_ns: int
+    ) -> None:
         self.make_controller = make_controller
         self.period_ns = period_ns
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self._traj_msg: PlannedTrajectory | None = None
-        self.controller: object | None = None
+        self.controller: Controller | None = None
         self.trajectory: Trajectory | None = None
         return {}
 
@@ -179,7 +217,11 @@ class ControllerNode(Node):
         ):
             return {}
         t = t_ns / NS_PER_S
-        u = self.controller.step(t, est.x)  # type: ignore[attr-defined]
+        u = _checked(
+            self.controller.step(t, est.x),
+            (self.trajectory.nu,),
+            f"controller.type: {type(self.controller).__name__}.step",
+        )
         reference = getattr(self.controller, "reference", None)
         if reference is not None:  # the controller's own (cached) reference
             x_ref, u_ref = reference(t)[:2]
@@ -187,7 +229,7 @@ class ControllerNode(Node):
             tt = min(t, self.trajectory.tf)
             x_ref, u_ref = self.trajectory.state(tt), self.trajectory.input(tt)
         ref = ReferenceState(t_ns, np.asarray(x_ref), np.asarray(u_ref))
-        return {"request": ControlRequest(t_ns, np.asarray(u, dtype=float)), "reference": ref}
+        return {"request": ControlRequest(t_ns, u), "reference": ref}
 
 
 class ModulatorNode(Node):
@@ -199,6 +241,14 @@ class ModulatorNode(Node):
 
     Input ``request`` (``/controller/request``); outputs ``thrusters`` (``/cmd/thrusters``)
     and ``wheel`` (``/cmd/wheel``).
+
+    Parameters
+    ----------
+    modulator : any :class:`~flatfloor.runtime.plugins.Modulator`: ``reset()`` and
+        ``step(t, f_request) -> bool[n]``
+    allocate : request u, shape (1 + n,) → an equivalent one with non-negative forces
+    platform : the controller's model
+    period_ns : node period [ns]
     """
 
     name = "modulator"
@@ -210,7 +260,7 @@ class ModulatorNode(Node):
 
     def __init__(
         self,
-        modulator: object,
+        modulator: Modulator,
         allocate: Callable[[NDArray[np.float64]], NDArray[np.float64]],
         platform: Platform,
         period_ns: int,
@@ -221,7 +271,7 @@ class ModulatorNode(Node):
         self.period_ns = period_ns
 
     def reset(self, t_ns: int) -> dict[str, Message]:
-        self.modulator.reset()  # type: ignore[attr-defined]
+        self.modulator.reset()
         n = self.platform.n_thrusters
         return {
             "thrusters": ThrusterCommand(t_ns, np.zeros(n, dtype=bool)),
@@ -236,9 +286,11 @@ class ModulatorNode(Node):
             tau = 0.0
         else:
             u = self.allocate(req.u)
-            on = np.asarray(
-                self.modulator.step(t_ns / NS_PER_S, u[1:]),  # type: ignore[attr-defined]
-                dtype=bool,
+            on = _checked(
+                self.modulator.step(t_ns / NS_PER_S, u[1:]),
+                (n,),
+                f"modulator.type: {type(self.modulator).__name__}.step",
+                bool,
             )
             lim = self.platform.wheel_torque_limit
             tau = float(min(max(u[0], -lim), lim))

@@ -370,6 +370,7 @@ class KalmanFilter:
         self._rejected = 0
         self._stale = 0
         self._reinitialised = 0
+        self._inflated = 0
         self._consecutive = 0
         self._last_stamp = -math.inf
         self.reset(np.zeros(NX))
@@ -395,6 +396,7 @@ class KalmanFilter:
         self._rejected = 0
         self._stale = 0
         self._reinitialised = 0
+        self._inflated = 0
         self._consecutive = 0
         self._last_stamp = -math.inf
 
@@ -477,6 +479,11 @@ class KalmanFilter:
         return self._reinitialised
 
     @property
+    def inflated(self) -> int:
+        """Measurements fused with an inflated prior (beyond the gate, within the soft gate)."""
+        return self._inflated
+
+    @property
     def gate(self) -> float:
         """Mahalanobis distance squared above which a measurement is rejected."""
         return self._gate
@@ -552,6 +559,12 @@ class KalmanFilter:
         node.seen = True
         y = np.array(y_in, dtype=float).reshape(NX)
         x, p, d2 = _update_kernel(node.x_prior, node.p_prior, y, self._r)
+        if d2 > self._gate and d2 <= self._gate * self.cfg.soft_gate:
+            # the prediction is worse than its covariance says (model mismatch): inflate the
+            # prior so the innovation sits on the gate, and fuse
+            x, p, _ = _update_kernel(node.x_prior, node.p_prior * (d2 / self._gate), y, self._r)
+            self._inflated += 1
+            d2 = self._gate
         if d2 <= self._gate:
             self._consecutive = 0
             node.y, node.x, node.p = y, x, p

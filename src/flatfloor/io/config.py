@@ -96,6 +96,25 @@ class PlatformConfig(Section):
     pad_radius: Positive = Field(0.25, description="radius of the three air-bearing pads' circle")
 
 
+class ThrusterFault(Section):
+    """A thruster fault from time ``at`` on: it fails (never fires), sticks open, or recovers."""
+
+    at: NonNegative = Field(description="[s] from the start of the run")
+    thruster: Int
+    fault: Literal["failed", "stuck_open", "recovered"]
+
+
+class SensorFault(Section):
+    """A motion-capture fault over [start, end] (end default: one sample)."""
+
+    start: NonNegative = Field(description="[s]")
+    end: NonNegative | None = Field(None, description="[s]; default: the first sample only")
+    fault: Literal["dropout", "nan", "outlier", "latency"]
+    magnitude: Finite = Field(
+        1.0, description="outlier: position offset [m]; latency: the latency [s]"
+    )
+
+
 class PlantConfig(PlatformConfig):
     """The truth plant: the platform's keys (defaulting to ``platform``) plus model errors."""
 
@@ -109,6 +128,9 @@ class PlantConfig(PlatformConfig):
     stuck_open_thrusters: list[Int] = Field(default_factory=list)
     wheel_friction_viscous: NonNegative = Field(0.0, description="[N m s/rad]")
     wheel_friction_coulomb: NonNegative = Field(0.0, description="[N m]")
+    fault_schedule: list[ThrusterFault] = Field(
+        default_factory=list, description="thruster faults during the run"
+    )
 
 
 class FloorConfig(Section):
@@ -141,10 +163,21 @@ class SensorsConfig(Section):
     sigma_angle_deg: NonNegative = 0.5
     sigma_angular_velocity: NonNegative = Field(math.radians(0.5), description="[rad/s]")
     sigma_wheel: NonNegative = Field(0.1, description="wheel encoder noise [rad/s]")
+    fault_schedule: list[SensorFault] = Field(
+        default_factory=list, description="motion-capture faults during the run"
+    )
 
 
 class ControllerConfig(Section):
-    type: str = "flatfloor.control.tvlqr:TVLQR"
+    type: str = Field(
+        "flatfloor.control.tvlqr:TVLQR",
+        description="implementation: 'package.module:Class' or 'path/file.py:Class'",
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="settings of a plug-in implementation (see flatfloor.runtime.plugins); "
+        "the implementation validates them",
+    )
     rate: Positive = Field(10.0, description="controller rate [Hz]")
     q: list[NonNegative] | None = Field(None, description="diagonal of Q; default Bryson")
     r: list[NonNegative] | None = Field(None, description="diagonal of R; default Bryson")
@@ -184,7 +217,15 @@ class PlannerConfig(Section):
 
 
 class ModulatorConfig(Section):
-    type: str = "sigma_delta"
+    type: str = Field(
+        "sigma_delta",
+        description="sigma_delta | pwpf | pwm | 'package.module:Class' | 'path/file.py:Class'",
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="settings of a plug-in implementation (see flatfloor.runtime.plugins); "
+        "the implementation validates them",
+    )
     min_on: NonNegative = 0.1
     min_off: NonNegative = 0.2
     # PWPF (type "pwpf"): first-order filter K_m/(τ_m s + 1) on the normalised error
@@ -201,7 +242,15 @@ class ObserverConfig(Section):
     """The state observer. The process-noise keys are one-sigma values of disturbances held
     constant over each controller period (see :mod:`flatfloor.control.observer`)."""
 
-    type: str = "flatfloor.control.observer:KalmanFilter"
+    type: str = Field(
+        "flatfloor.control.observer:KalmanFilter",
+        description="implementation: 'package.module:Class' or 'path/file.py:Class'",
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="settings of a plug-in implementation (see flatfloor.runtime.plugins); "
+        "the implementation validates them",
+    )
     accel_noise: NonNegative = Field(
         0.01, description="unmodelled world-frame acceleration, e.g. floor slope [m/s^2]"
     )
@@ -216,6 +265,12 @@ class ObserverConfig(Section):
     )
     gate_probability: Annotated[float, Field(strict=True, gt=0, lt=1)] = Field(
         1e-6, description="chance that the chi-square gate rejects a good measurement"
+    )
+    soft_gate: Annotated[float, Field(strict=True, ge=1)] = Field(
+        10.0,
+        description="a measurement beyond the gate but within soft_gate × the gate is fused "
+        "with the prediction's covariance inflated to match it (model mismatch, e.g. a failed "
+        "thruster); beyond, it is rejected (outlier). 1: reject everything beyond the gate",
     )
     history: Positive = Field(
         1.0, description="oldest measurement age (latency) that can still be fused [s]"
@@ -248,8 +303,29 @@ class ScenarioConfig(Section):
     hold: NonNegative = Field(20.0, description="line: hold at the end [s]")
 
 
+class RuntimeConfig(Section):
+    """How the nodes run (``sim.runtime``; see :mod:`flatfloor.runtime.process`)."""
+
+    type: Literal["inproc", "zenoh"] = Field(
+        "inproc",
+        description="inproc: one process, lock-step; zenoh: one process per node over Zenoh "
+        "on 127.0.0.1, lock-step driven by the simulator",
+    )
+    realtime: Annotated[bool, Field(strict=True)] = Field(
+        False, description="zenoh: pace the ticks to the wall clock, count deadline misses"
+    )
+    step_timeout: Positive = Field(
+        10.0, description="zenoh: a node that has not answered a tick in this long [s] ends "
+        "the run"
+    )
+    startup_timeout: Positive = Field(
+        120.0, description="zenoh: how long the node processes may take to come up [s]"
+    )
+
+
 class SimConfig(Section):
     dt: Positive = Field(0.001, description="physics step [s]")
+    runtime: RuntimeConfig = RuntimeConfig()
 
     @field_validator("dt")
     @classmethod
@@ -415,6 +491,17 @@ def _check_consistency(cfg: Config, source: str) -> None:
         for i in getattr(cfg.plant, key):
             if not 0 <= i < n:
                 raise ConfigError(f"{source}: plant.{key}: no thruster {i} (have 0…{n - 1})")
+    for k, f in enumerate(cfg.plant.fault_schedule):
+        if not 0 <= f.thruster < n:
+            raise ConfigError(
+                f"{source}: plant.fault_schedule.{k}.thruster: no thruster {f.thruster} "
+                f"(have 0…{n - 1})"
+            )
+    for k, sf in enumerate(cfg.sensors.fault_schedule):
+        if sf.end is not None and sf.end < sf.start:
+            raise ConfigError(f"{source}: sensors.fault_schedule.{k}: end is before start")
+        if sf.fault == "latency" and sf.magnitude < 0:
+            raise ConfigError(f"{source}: sensors.fault_schedule.{k}.magnitude: negative latency")
     if cfg.platform.thrusters is not None and len(thruster_specs(cfg.platform)) != n:
         raise ConfigError(f"{source}: plant and platform must list the same number of thrusters")
 

@@ -155,12 +155,20 @@ class Executor:
                 topics[outs[port]] = msg
         self.t_ns = t + self.base_period_ns
 
-    def run(self, until_ns: int, on_tick: Callable[[int], None] | None = None) -> None:
-        """Step until the clock reaches ``until_ns`` (exclusive)."""
+    def run(
+        self,
+        until_ns: int,
+        on_tick: Callable[[int], None] | None = None,
+        stop: Callable[[], bool] | None = None,
+    ) -> None:
+        """Step until the clock reaches ``until_ns`` (exclusive), or until ``stop()`` is true
+        after a tick."""
         while self.t_ns < until_ns:
             self.step()
             if on_tick is not None:
                 on_tick(self.t_ns)
+            if stop is not None and stop():
+                break
 
 
 # ----------------------------------------------------------------------------- check_node

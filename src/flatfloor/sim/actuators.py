@@ -32,22 +32,25 @@ class ValveBank:
         self.n = n
         self.delay_open_ns = int(delay_open_ns)
         self.delay_close_ns = int(delay_close_ns)
-        self.failed = np.zeros(n, dtype=bool)
-        self.failed[list(failed)] = True
-        self.stuck_open = np.zeros(n, dtype=bool)
-        self.stuck_open[list(stuck_open)] = True
+        self._failed0 = np.zeros(n, dtype=bool)
+        self._failed0[list(failed)] = True
+        self._stuck0 = np.zeros(n, dtype=bool)
+        self._stuck0[list(stuck_open)] = True
         self.reset()
 
     def reset(self) -> None:
-        """All valves closed, nothing pending."""
+        """All valves closed, nothing pending, only the faults given at construction."""
+        self.failed = self._failed0.copy()
+        self.stuck_open = self._stuck0.copy()
         self._commanded = np.zeros(self.n, dtype=bool)
         self._open = np.zeros(self.n, dtype=bool)
         self._events: list[tuple[int, int, bool]] = []  # (time_ns, valve, open)
 
-    def set_faults(self, failed: Iterable[int] = (), stuck_open: Iterable[int] = ()) -> None:
-        """Mark further valves as failed or stuck open from now on."""
-        self.failed[list(failed)] = True
-        self.stuck_open[list(stuck_open)] = True
+    def set_fault(self, valve: int, fault: str) -> None:
+        """From now on valve ``valve`` is "failed" (never opens), "stuck_open" (never closes)
+        or "recovered" (works again)."""
+        self.failed[valve] = fault == "failed"
+        self.stuck_open[valve] = fault == "stuck_open"
 
     def open_profile(
         self, t_ns: int, command: NDArray[np.bool_], steps: int, dt_ns: int

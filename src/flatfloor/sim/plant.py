@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from flatfloor.io.config import Config
+from flatfloor.io.config import Config, ThrusterFault
 from flatfloor.model.platform import NX, Platform
 from flatfloor.runtime.messages import Message, PlatformState, ThrusterCommand, WheelCommand
-from flatfloor.runtime.node import Node, Port, seconds_to_ns
+from flatfloor.runtime.node import NS_PER_S, Node, Port, seconds_to_ns
 from flatfloor.sim.actuators import ValveBank
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.kernel import advance, contact_points
@@ -44,6 +44,12 @@ class Plant(Node):
     contact : "pads" (three pads) or "single" (one contact at the centre, as the paper)
     valves : the valve model
     wheel_friction : (viscous [N m s/rad], Coulomb [N m])
+    fault_schedule : thruster faults applied at their time (at the start of the plant period
+        that contains it)
+    area : usable floor (X, Y) [m]; when the platform's edge leaves it, ``left_floor`` is set
+        and the event logged (the executor then stops the run)
+
+    What happened (faults, wheel saturation, leaving the floor) is logged in ``events``.
     """
 
     name = "plant"
@@ -63,6 +69,8 @@ class Plant(Node):
         contact: str = "pads",
         valves: ValveBank | None = None,
         wheel_friction: tuple[float, float] = (0.0, 0.0),
+        fault_schedule: Sequence[ThrusterFault] = (),
+        area: tuple[float, float] | None = None,
     ) -> None:
         self.platform = platform
         self.floor = floor
@@ -78,6 +86,8 @@ class Plant(Node):
         self._pads = contact_points(platform, contact)
         self._floor_args = floor.kernel_args()
         self._u = np.zeros((self.steps, platform.nu))
+        self.fault_schedule = sorted(fault_schedule, key=lambda f: f.at)
+        self.area = area
         self.reset(0)
 
     @classmethod
@@ -102,15 +112,47 @@ class Plant(Node):
             cfg.floor.contact,
             valves,
             (p.wheel_friction_viscous, p.wheel_friction_coulomb),
+            p.fault_schedule,
+            cfg.floor.area,
         )
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.x = self.x0.copy()
         self.valves.reset()
         self.stats = PlantStats()
+        self.events: list[dict[str, object]] = []
+        self.left_floor = False
+        self._next_fault = 0
+        self._wheel_saturated = False
         return {"state": PlatformState(t_ns, self.x.copy())}
 
+    def _log(self, t_ns: int, what: str) -> None:
+        self.events.append({"t": t_ns / NS_PER_S, "source": self.name, "event": what})
+
+    def _apply_faults(self, t_ns: int) -> None:
+        end = t_ns + self.period_ns
+        while self._next_fault < len(self.fault_schedule):
+            f = self.fault_schedule[self._next_fault]
+            if seconds_to_ns(f.at) >= end:
+                break
+            self.valves.set_fault(f.thruster, f.fault)
+            self._log(t_ns, f"thruster {f.thruster} {f.fault.replace('_', ' ')}")
+            self._next_fault += 1
+
+    def _check_floor(self, t_ns: int) -> None:
+        if self.area is None or self.left_floor:
+            return
+        r = self.platform.radius
+        if abs(self.x[0]) + r > self.area[0] / 2 or abs(self.x[1]) + r > self.area[1] / 2:
+            self.left_floor = True
+            self._log(
+                t_ns, f"platform left the floor at ({self.x[0]:.3f}, {self.x[1]:.3f}) m; "
+                "the run stops"
+            )
+
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        if self._next_fault < len(self.fault_schedule):
+            self._apply_faults(t_ns)
         cmd = inputs.get("thrusters")
         wheel = inputs.get("wheel")
         on = (
@@ -132,4 +174,10 @@ class Plant(Node):
         self.stats.valve_open_s += float(open_steps.sum()) * self.dt
         self.stats.impulse_Ns += float(open_steps @ p.forces) * self.dt
         self.stats.wheel_saturated_s += saturated * self.dt
-        return {"state": PlatformState(t_ns + self.period_ns, self.x.copy())}
+        if (saturated > 0) != self._wheel_saturated:
+            self._wheel_saturated = saturated > 0
+            self._log(t_ns, "wheel speed limit reached: torque withheld" if saturated else
+                      "wheel back within its speed limit")
+        t_end = t_ns + self.period_ns
+        self._check_floor(t_end)
+        return {"state": PlatformState(t_end, self.x.copy())}

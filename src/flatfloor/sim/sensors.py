@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from flatfloor.io.config import SensorsConfig
+from flatfloor.io.config import SensorFault, SensorsConfig
 from flatfloor.runtime.messages import Message, MocapPose, PlatformState, WheelEncoder
 from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
 
@@ -76,7 +77,27 @@ class MotionCapture(Node):
         self.rng.bit_generator.state = self._seed_state
         self._queue.clear()
         self.dropped = 0
+        self.events: list[dict[str, object]] = []
+        self._announced: set[int] = set()
         return {}
+
+    def _active_faults(self, stamp_ns: int) -> list[SensorFault]:
+        active = []
+        for k, f in enumerate(self.cfg.fault_schedule):
+            start = seconds_to_ns(f.start)
+            end = seconds_to_ns(f.end) if f.end is not None else start + self.period_ns - 1
+            if start <= stamp_ns <= end:
+                active.append(f)
+                if k not in self._announced:
+                    self._announced.add(k)
+                    until = f"until {f.end:g} s" if f.end is not None else "one sample"
+                    what = {"dropout": "dropout", "nan": "NaN measurement",
+                            "outlier": f"outlier of {f.magnitude:g} m",
+                            "latency": f"latency spike to {f.magnitude:g} s"}[f.fault]
+                    self.events.append(
+                        {"t": stamp_ns / 1e9, "source": self.name, "event": f"{what} ({until})"}
+                    )
+        return active
 
     def measure(self, state: PlatformState) -> MocapPose:
         """One noisy sample of the true state (draws from the rng)."""
@@ -98,16 +119,37 @@ class MotionCapture(Node):
         state = inputs.get("state")
         if isinstance(state, PlatformState):
             sample = self.measure(state)
-            if self.cfg.dropout_probability > 0 and (
+            latency = self.latency_ns
+            dropped = self.cfg.dropout_probability > 0 and (
                 self.rng.random() < self.cfg.dropout_probability
-            ):
+            )
+            if self.cfg.fault_schedule:
+                for f in self._active_faults(state.stamp_ns):
+                    if f.fault == "dropout":
+                        dropped = True
+                    elif f.fault == "latency":
+                        latency = seconds_to_ns(f.magnitude)
+                    else:
+                        sample = _corrupt(sample, f)
+            if dropped:
                 self.dropped += 1
             else:
-                self._queue.append((state.stamp_ns + self.latency_ns, sample))
+                self._queue.append((state.stamp_ns + latency, sample))
+                if latency != self.latency_ns:  # deliver in stamp order, as a real link would
+                    self._queue = deque(sorted(self._queue, key=lambda e: e[0]))
         out: MocapPose | None = None
         while self._queue and self._queue[0][0] <= t_ns:
             out = self._queue.popleft()[1]
         return {"pose": out} if out is not None else {}
+
+
+def _corrupt(sample: MocapPose, fault: SensorFault) -> MocapPose:
+    """A NaN or outlier version of a motion-capture sample."""
+    if fault.fault == "nan":
+        nan = np.full(2, np.nan)
+        return replace(sample, position=nan, velocity=nan, theta=math.nan,
+                       orientation=np.full(4, np.nan), angular_velocity=math.nan)
+    return replace(sample, position=sample.position + np.array([fault.magnitude, 0.0]))
 
 
 class WheelEncoderSensor(Node):
