@@ -8,7 +8,7 @@ about z and multiplied onto the true orientation, so the measured heading stays 
 from __future__ import annotations
 
 import math
-from collections import deque
+from bisect import insort
 from collections.abc import Mapping
 from dataclasses import replace
 
@@ -71,7 +71,7 @@ class MotionCapture(Node):
         self._seed_state = rng.bit_generator.state
         self.rng = rng
         self.dropped = 0
-        self._queue: deque[tuple[int, MocapPose]] = deque()
+        self._queue: list[tuple[int, MocapPose]] = []
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.rng.bit_generator.state = self._seed_state
@@ -133,13 +133,11 @@ class MotionCapture(Node):
                         sample = _corrupt(sample, f)
             if dropped:
                 self.dropped += 1
-            else:
-                self._queue.append((state.stamp_ns + latency, sample))
-                if latency != self.latency_ns:  # deliver in stamp order, as a real link would
-                    self._queue = deque(sorted(self._queue, key=lambda e: e[0]))
+            else:  # kept in delivery order (a latency spike reorders samples)
+                insort(self._queue, (state.stamp_ns + latency, sample), key=lambda e: e[0])
         out: MocapPose | None = None
         while self._queue and self._queue[0][0] <= t_ns:
-            out = self._queue.popleft()[1]
+            out = self._queue.pop(0)[1]
         return {"pose": out} if out is not None else {}
 
 

@@ -1,0 +1,165 @@
+"""Campaign figures (matplotlib, Agg): histograms of the metrics and scatter plots of the
+errors against each dispersed parameter. The ``plot_*`` functions only draw onto axes;
+:func:`save_campaign_figures` writes the PNGs (each to a temporary name, then renamed)."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from flatfloor.campaign.criteria import Criterion
+from flatfloor.campaign.dispersion import format_value
+from flatfloor.campaign.stats import CampaignTable
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "HISTOGRAM_METRICS",
+    "SCATTER_METRICS",
+    "plot_histogram",
+    "plot_scatter",
+    "save_campaign_figures",
+]
+
+HISTOGRAM_METRICS = (
+    "e_xy_m", "max_e_xy_m", "e_theta_deg", "e_x_m", "e_y_m", "firings_per_s",
+    "valve_open_s", "impulse_Ns", "wheel_saturated_s", "wall_time_s", "plan_time_s",
+)
+"""Metrics drawn in ``histograms.png`` (``duration_s`` is the same for every run)."""
+
+SCATTER_METRICS = ("e_xy_m", "max_e_xy_m", "e_theta_deg")
+"""Errors drawn against each dispersed parameter."""
+
+_LABELS = {
+    "e_x_m": "mean |x error| [m]", "e_y_m": "mean |y error| [m]",
+    "e_xy_m": "mean position error [m]", "max_e_xy_m": "max position error [m]",
+    "e_theta_deg": "mean heading error [deg]", "firings_per_s": "firings per s",
+    "valve_open_s": "valve open time [s]", "impulse_Ns": "impulse [N s]",
+    "wheel_saturated_s": "wheel saturated [s]", "wall_time_s": "wall time [s]",
+    "plan_time_s": "planning time [s]",
+}
+
+
+def _axes(ax: Axes | None) -> Axes:
+    if ax is not None:
+        return ax
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(5, 3.5)).add_subplot()
+
+
+def _bounds(ax: Axes, criteria: Sequence[Criterion], metric: str, vertical: bool) -> None:
+    for c in criteria:
+        if c.metric == metric:
+            line = ax.axvline if vertical else ax.axhline
+            line(c.bound, color="tab:red", ls="--", lw=1, label=f"{c.op} {c.bound:g}")
+
+
+def plot_histogram(values: np.ndarray, metric: str, ax: Axes | None = None,
+                   criteria: Sequence[Criterion] = ()) -> Axes:
+    """Histogram of one metric over the runs (NaN values left out), with its mean, p95 and
+    the bounds of the criteria on it."""
+    ax = _axes(ax)
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    ax.set_xlabel(_LABELS.get(metric, metric))
+    ax.set_ylabel("runs")
+    if v.size == 0:
+        ax.text(0.5, 0.5, "no finished run", ha="center", va="center", transform=ax.transAxes)
+        return ax
+    bins = max(5, min(40, int(math.sqrt(v.size)) * 2))
+    ax.hist(v, bins=bins, color="tab:blue", alpha=0.8)
+    ax.axvline(float(np.mean(v)), color="k", lw=1, label="mean")
+    ax.axvline(float(np.percentile(v, 95)), color="k", ls=":", lw=1, label="p95")
+    _bounds(ax, criteria, metric, vertical=True)
+    ax.legend(fontsize=7, loc="upper right")
+    return ax
+
+
+def _categorical(values: Sequence[Any]) -> bool:
+    return any(isinstance(v, bool) or not isinstance(v, int | float) for v in values)
+
+
+def plot_scatter(x: Sequence[Any], y: np.ndarray, success: Sequence[bool], column: str,
+                 metric: str, ax: Axes | None = None,
+                 criteria: Sequence[Criterion] = ()) -> Axes:
+    """One error against one dispersed parameter, a point per run (successful runs blue,
+    the others red). Non-numeric parameters (a choice of maps) get one column per value."""
+    ax = _axes(ax)
+    y = np.asarray(y, dtype=float)
+    ok = np.asarray(success, dtype=bool)
+    if _categorical(x):
+        labels = sorted({format_value(v) for v in x})
+        pos = {lab: i for i, lab in enumerate(labels)}
+        # a fixed spread within each category (deterministic: by position in the table)
+        jitter = (np.arange(len(x)) * 0.618034 % 1.0 - 0.5) * 0.3
+        xs = np.array([pos[format_value(v)] for v in x], dtype=float) + jitter
+        ax.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
+    else:
+        xs = np.array([math.nan if v is None else float(v) for v in x], dtype=float)
+    if np.any(ok):
+        ax.scatter(xs[ok], y[ok], s=12, color="tab:blue", label="success")
+    if np.any(~ok):
+        ax.scatter(xs[~ok], y[~ok], s=14, color="tab:red", marker="x", label="failure")
+    _bounds(ax, criteria, metric, vertical=False)
+    ax.set_xlabel(column)
+    ax.set_ylabel(_LABELS.get(metric, metric))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    return ax
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=100)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def figure_name(column: str) -> str:
+    """The PNG name of a dispersed column's scatter plot."""
+    return "scatter_" + re.sub(r"[^A-Za-z0-9_.-]", "_", column).strip("_") + ".png"
+
+
+def save_campaign_figures(table: CampaignTable, criteria: Sequence[Criterion],
+                          folder: Path) -> list[Path]:
+    """Write ``histograms.png`` and one ``scatter_<column>.png`` per dispersed column into
+    ``folder``; return their paths."""
+    from matplotlib.figure import Figure
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out: list[Path] = []
+    ncol = 3
+    nrow = math.ceil(len(HISTOGRAM_METRICS) / ncol)
+    fig = Figure(figsize=(4.2 * ncol, 3.0 * nrow), layout="constrained")
+    axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+    for ax, metric in zip(axes, HISTOGRAM_METRICS, strict=False):
+        plot_histogram(table.metric(metric), metric, ax, criteria)
+    for ax in axes[len(HISTOGRAM_METRICS):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{len(table.records)} runs")
+    _save(fig, folder / "histograms.png")
+    out.append(folder / "histograms.png")
+    for column in table.columns:
+        fig = Figure(figsize=(4.2 * len(SCATTER_METRICS), 3.2), layout="constrained")
+        axes = fig.subplots(1, len(SCATTER_METRICS), squeeze=False).ravel()
+        x = table.values(column)
+        for ax, metric in zip(axes, SCATTER_METRICS, strict=True):
+            plot_scatter(x, table.metric(metric), table.success, column, metric, ax, criteria)
+        path = folder / figure_name(column)
+        _save(fig, path)
+        out.append(path)
+    return out

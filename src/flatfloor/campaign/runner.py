@@ -1,0 +1,265 @@
+"""Run a campaign into an output folder: validate, resume from the journal, execute what is
+missing, then write the table, the statistics, the figures and the HTML summary.
+
+Output folder::
+
+    runs.jsonl      the journal (header + one line per finished run); what resuming reads
+    runs.csv        one row per run (see :mod:`flatfloor.campaign.stats`)
+    summary.json    statistics per metric, success rate, notable runs, the campaign
+    summary.html    the same with the figures, self-contained
+    figures/        histograms.png, scatter_<column>.png
+
+The summary files are written when every run is done, each to a temporary name and renamed;
+an interrupted campaign leaves only its journal (and the summary of an earlier, complete
+session, if any: it is replaced once the campaign completes again).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shlex
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flatfloor.campaign.backends import Backend, LocalBackend
+from flatfloor.campaign.definition import Campaign, ResolvedCampaign, resolve
+from flatfloor.campaign.journal import JOURNAL_NAME, Journal
+from flatfloor.campaign.stats import CampaignTable, summarize
+from flatfloor.io.config import config_to_dict
+from flatfloor.io.outputs import atomic_write, prepare_out_dir, write_json
+
+__all__ = ["CampaignReport", "run_campaign", "reproduce_command", "SUMMARY_FILES"]
+
+SUMMARY_FILES = ("runs.csv", "summary.json", "summary.html")
+
+
+@dataclass
+class CampaignReport:
+    """What :func:`run_campaign` did.
+
+    ``computed``: the runs executed by this call, in completion order; ``from_journal``: the
+    runs found finished in the journal; ``interrupted``: stopped by ``stop_after`` before
+    the campaign was complete (no summary written); ``summary``: the content of
+    ``summary.json`` (None when interrupted).
+    """
+
+    out: Path
+    resolved: ResolvedCampaign
+    table: CampaignTable
+    computed: list[int] = field(default_factory=list)
+    from_journal: int = 0
+    interrupted: bool = False
+    summary: dict[str, Any] | None = None
+    figures: list[Path] = field(default_factory=list)
+
+
+def _yaml_value(v: Any) -> str:
+    import yaml
+
+    text = yaml.safe_dump(v, default_flow_style=True, width=10**6).strip()
+    return text.removesuffix("...").strip()
+
+
+def reproduce_command(resolved: ResolvedCampaign, index: int) -> str:
+    """A ``flatfloor run`` command that repeats run ``index`` on its own."""
+    c = resolved.campaign
+    spec = resolved.spec(index)
+    data = config_to_dict(spec.config)
+    args = ["flatfloor", "run", c.scenario]
+    for f in c.config_files:
+        args += ["--config", f]
+    for s in c.overrides:
+        args += ["--set", s]
+    for key in dict.fromkeys(slot.disp.key for slot in resolved.slots):
+        if key == "seed":
+            continue
+        section, name = key.split(".")
+        args += ["--set", f"{key}={_yaml_value(data[section][name])}"]
+    args += ["--seed", str(spec.seed), "--out", f"out/run-{index}"]
+    return shlex.join(args)
+
+
+def _notable(resolved: ResolvedCampaign, table: CampaignTable,
+             summary: dict[str, Any], limit: int = 10) -> list[dict[str, Any]]:
+    from flatfloor.campaign.plots import SCATTER_METRICS
+
+    why: dict[int, list[str]] = {}
+    for m in SCATTER_METRICS:
+        st = summary["metrics"][m]
+        if st["worst_run"] is not None:
+            why.setdefault(st["worst_run"], []).append(f"worst {m} ({st['worst']:.4g})")
+    failed = [(r, ok) for r, ok in zip(table.records, table.success, strict=True) if not ok]
+    crit = resolved.campaign.criteria
+    for rec, _ in failed[:limit]:
+        if rec.error is not None:
+            why.setdefault(rec.index, []).append(f"error: {rec.error}")
+        else:
+            missed = [str(c) for c in crit if not c.passed(rec.metrics)]
+            why.setdefault(rec.index, []).append("fails " + " and ".join(missed))
+    return [
+        {"run": i, "why": "; ".join(w), "reproduce": reproduce_command(resolved, i)}
+        for i, w in sorted(why.items())
+    ]
+
+
+def _remove_summaries(out: Path) -> None:
+    for name in SUMMARY_FILES:
+        (out / name).unlink(missing_ok=True)
+    figs = out / "figures"
+    if figs.is_dir():
+        for p in [*figs.glob("histograms.png"), *figs.glob("scatter_*.png")]:
+            p.unlink(missing_ok=True)
+
+
+def _progress(total: int, done: int, failed: int, description: str) -> Any:
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    prog = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("[red]{task.fields[failed]} failed"),
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
+    task = prog.add_task(description, total=total, completed=done, failed=failed)
+    return prog, task
+
+
+def run_campaign(
+    campaign: Campaign,
+    out: str | Path,
+    *,
+    backend: Backend | None = None,
+    fresh: bool = False,
+    retry_failed: bool = False,
+    progress: bool = False,
+    figures: bool = True,
+    stop_after: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> CampaignReport:
+    """Run (or resume) ``campaign`` into the folder ``out``.
+
+    Parameters
+    ----------
+    backend : where runs execute; default :class:`LocalBackend` with one process per core.
+    fresh : discard a journal of another (or the same) campaign in ``out`` and start over.
+    retry_failed : run again the runs that the journal records as ended in an error.
+    progress : show a progress bar on stderr.
+    figures : write the figures (and inline them in ``summary.html``).
+    stop_after : stop after this many runs computed by this call (a campaign in slices;
+        the tests' interruption); the next call resumes.
+    log : where to say what is being done (one line each).
+
+    Raises
+    ------
+    CampaignError, ConfigError, FloorMapError : before anything runs, for any bad input or
+        any run whose draw the config rejects; afterwards, only for a lost worker.
+    KeyboardInterrupt : the finished runs are journaled; run again to resume.
+    """
+    say = log or (lambda _msg: None)
+    resolved = resolve(campaign)
+    specs = resolved.validate()
+    out = prepare_out_dir(out)
+    backend = backend or LocalBackend()
+    t0 = time.perf_counter()
+    report: CampaignReport
+    with Journal.open(out, resolved.header(), fresh=fresh) as journal:
+        if fresh:
+            _remove_summaries(out)
+        done = {i for i, r in journal.records.items()
+                if i < campaign.runs and (r.ok or not retry_failed)}
+        todo = [s for s in specs if s.index not in done]
+        report = CampaignReport(out, resolved, CampaignTable([], [], []),
+                                from_journal=len(done))
+        if done:
+            say(f"resuming {out / JOURNAL_NAME}: {len(done)} of {campaign.runs} runs done")
+        if todo:
+            say(f"running {len(todo)} run{'s' if len(todo) > 1 else ''} of "
+                f"{campaign.scenario} on {backend.description}")
+            _execute(backend, todo, journal, report, campaign, done, progress, stop_after)
+        table = CampaignTable.build(journal.records, resolved.columns, campaign.criteria,
+                                    campaign.runs)
+    report.table = table
+    if report.interrupted:
+        return report
+    elapsed = time.perf_counter() - t0
+    summary = _summary(resolved, table, backend, report, elapsed)
+    report.summary = summary
+    atomic_write(out / "runs.csv", lambda f: f.write(table.to_csv()))
+    if figures:
+        from flatfloor.campaign.plots import save_campaign_figures
+
+        report.figures = save_campaign_figures(table, campaign.criteria, out / "figures")
+    write_json(out / "summary.json", summary)
+    from flatfloor.campaign.report import render_summary_html
+
+    page = render_summary_html(summary, report.figures)
+    atomic_write(out / "summary.html", lambda f: f.write(page))
+    return report
+
+
+def _execute(backend: Backend, todo: Sequence[Any], journal: Journal, report: CampaignReport,
+             campaign: Campaign, done: set[int], progress: bool,
+             stop_after: int | None) -> None:
+    failed = sum(1 for i in done if not journal.records[i].ok)
+    bar = _progress(campaign.runs, len(done), failed, f"sweep {campaign.scenario}") \
+        if progress else None
+    ctx = bar[0] if bar is not None else contextlib.nullcontext()
+    with ctx, contextlib.closing(backend.execute(todo)) as results:
+        for rec in results:
+            journal.append(rec)
+            report.computed.append(rec.index)
+            failed += not rec.ok
+            if bar is not None:
+                bar[0].update(bar[1], advance=1, failed=failed)
+            if stop_after is not None and len(report.computed) >= stop_after \
+                    and len(report.computed) < len(todo):
+                report.interrupted = True
+                break
+
+
+def _summary(resolved: ResolvedCampaign, table: CampaignTable, backend: Backend,
+             report: CampaignReport, elapsed: float) -> dict[str, Any]:
+    from flatfloor import __version__
+
+    c = resolved.campaign
+    stats = summarize(table, c.criteria, c.runs)
+    computed = len(report.computed)
+    out: dict[str, Any] = {
+        "campaign": {
+            "scenario": c.scenario,
+            "seed": c.seed,
+            "fingerprint": resolved.fingerprint,
+            "dispersions": [str(d) for d in c.dispersions],
+            "columns": resolved.columns,
+            "config_files": list(c.config_files),
+            "overrides": list(c.overrides),
+            "flatfloor_version": __version__,
+        },
+        **stats,
+    }
+    out["notable_runs"] = _notable(resolved, table, stats)
+    out["execution"] = {
+        "backend": backend.description,
+        "computed_now": computed,
+        "from_journal": report.from_journal,
+        "wall_time_s": elapsed,
+        "runs_per_minute": 60.0 * computed / elapsed if computed and elapsed > 0 else None,
+    }
+    return out
+
