@@ -66,6 +66,11 @@ def test_files_apply_in_order(tmp_path):
         ("plant.failed_thrusters=[9]", "no thruster 9"),
         ("platform.thrusters=[{position: [0, 0], direction: [0, 0]}]", "direction"),
         ("sim.dt=0.01", "sim.dt"),
+        (
+            "platform.thrusters=[{position: [0.3, 0], direction: [0, 1]},"
+            " {position: [-0.3, 0], direction: [0, 1]}, {position: [0, 0.3], direction: [1, 0]}]",
+            "cannot push the platform in every direction",
+        ),
         ("seed=1.5", "seed"),
         ("floor.contact=double", "floor.contact"),
     ],

@@ -477,9 +477,29 @@ def build_config(raw: dict[str, Any], source: str = "config") -> Config:
     return cfg
 
 
+def _largest_direction_gap(directions: list[tuple[float, float]]) -> float:
+    """Largest angle [rad] between consecutive thrust directions around the circle. The
+    thrusters can push the platform in every direction iff it is below π."""
+    angles = sorted(math.atan2(d[1], d[0]) for d in directions)
+    if not angles:
+        return 2 * math.pi
+    gaps = [b - a for a, b in zip(angles, angles[1:], strict=False)]
+    gaps.append(angles[0] + 2 * math.pi - angles[-1])
+    return max(gaps)
+
+
 def _check_consistency(cfg: Config, source: str) -> None:
     from flatfloor.model.platform import thruster_specs
 
+    for section in ("platform", "plant"):
+        dirs = [d for _, d, _ in thruster_specs(getattr(cfg, section))]
+        gap = _largest_direction_gap(dirs)
+        if gap >= math.pi - 1e-9:
+            raise ConfigError(
+                f"{source}: {section}.thrusters: the thrusters cannot push the platform in "
+                f"every direction (their directions leave a {math.degrees(gap):.0f}° gap; "
+                "they must not all lie in one half-plane)"
+            )
     n = len(thruster_specs(cfg.plant))
     for key in ("thruster_force_scale", "thruster_angle_error_deg", "thruster_position_error"):
         value = getattr(cfg.plant, key)
