@@ -39,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="floor height map (sets floor.map)")
     run.add_argument("--seed", type=int, help="random seed (sets seed)")
     run.add_argument("--out", default="out/run", metavar="DIR", help="output folder")
+    from flatfloor.commands.run import add_run_output_options
+
+    add_run_output_options(run)
     _common(run)
 
     plan = sub.add_parser("plan", help="plan an optimal trajectory between two states")
@@ -50,6 +53,14 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--knots", type=int, metavar="N", help="knots (default planner.knots)")
     plan.add_argument("--out", required=True, metavar="FILE.json", help="trajectory file")
     _common(plan)
+
+    from flatfloor.commands.report import add_report_parser
+
+    add_report_parser(sub)
+
+    from flatfloor.commands.sweep import add_sweep_parser
+
+    add_sweep_parser(sub, SCENARIOS, _common)
     return parser
 
 
@@ -68,6 +79,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             from flatfloor.commands.plan import run_plan
 
             return run_plan(args)
+        if args.command == "report":
+            from flatfloor.commands.report import run_report
+
+            return run_report(args)
+        if args.command == "sweep":
+            from flatfloor.commands.sweep import run_sweep
+
+            return run_sweep(args)
     except FlatfloorError as e:
         if args.debug:
             raise

@@ -55,10 +55,11 @@ class Mission:
     segment_durations: list[float]
     closed: bool  # plan back to the first state
     hold_s: float  # rest at the end this long (part of the reference)
+    laps: int = 1  # a closed plan repeated
 
     @property
     def planned_duration(self) -> float:
-        return sum(self.segment_durations) + self.hold_s
+        return self.laps * sum(self.segment_durations) + self.hold_s
 
 
 def mission(name: str, cfg: Config) -> Mission:
@@ -70,7 +71,7 @@ def mission(name: str, cfg: Config) -> Mission:
         period = sc.states * sc.segment_duration
         states = circle_states(sc.center, sc.radius, sc.states, period)
         if name == "circle":
-            return Mission(states, [sc.segment_duration] * sc.states, True, 0.0)
+            return Mission(states, [sc.segment_duration] * sc.states, True, 0.0, sc.laps)
         half = sc.states // 2
         return Mission(states[: half + 1], [sc.segment_duration] * half, False, 0.0)
     if name == "line":
@@ -120,8 +121,25 @@ def run_events(*nodes: object, gap_s: float = 1.0) -> list[dict[str, object]]:
     return merged
 
 
-def run_coast(cfg: Config, floor: FloorMap) -> RunOutcome:
-    """Run the ``coast`` scenario in one process, lock-step."""
+TickHook = Callable[[int, Executor], None]
+"""``on_tick(t_ns, executor)`` of a run: called once after the executor's reset (``t_ns`` = the
+start) and after every tick (``t_ns`` = the time of the tick that ran), when the executor's
+topics hold that tick's messages. It only observes (logging, live view, progress)."""
+
+
+def _run(ex: Executor, until_ns: int, stop: Callable[[], bool],
+         on_tick: TickHook | None) -> None:
+    if on_tick is None:
+        ex.run(until_ns, stop=stop)
+        return
+    on_tick(ex.t_ns, ex)
+    base = ex.base_period_ns
+    ex.run(until_ns, lambda t: on_tick(t - base, ex), stop=stop)
+
+
+def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None) -> RunOutcome:
+    """Run the ``coast`` scenario in one process, lock-step (``on_tick``: see
+    :data:`TickHook`)."""
     from flatfloor.runtime.recorder import Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
@@ -142,7 +160,7 @@ def run_coast(cfg: Config, floor: FloorMap) -> RunOutcome:
     for node in (mocap, encoder, recorder, plant):
         ex.add(node)
     ex.reset(0)
-    ex.run(duration_ns + 1, stop=lambda: plant.left_floor)
+    _run(ex, duration_ns + 1, lambda: plant.left_floor, on_tick)
 
     result = recorder.result()
     result.x_ref[:] = ballistic_reference(np.array(cfg.scenario.initial_state), result.t)
@@ -163,7 +181,8 @@ def run_coast(cfg: Config, floor: FloorMap) -> RunOutcome:
 
 
 def plan_mission(m: Mission, cfg: Config) -> tuple[Trajectory, float]:
-    """Plan the mission's trajectory; return it and the planning wall time [s]."""
+    """Plan the mission's trajectory (one lap of a closed one); return it and the planning
+    wall time [s]."""
     from flatfloor.control.planner import Planner
     from flatfloor.control.trajectory import Trajectory
 
@@ -298,7 +317,7 @@ def build_tracking_nodes(
             nodes[name] = ObserverNode(observer, model, start(), period)
         elif name == "planner":
             assert trajectory is not None, "the planner node needs the trajectory"
-            nodes[name] = PlannerNode(trajectory, period)
+            nodes[name] = PlannerNode(trajectory, period, setup.mission.laps)
         elif name == "controller":
             nodes[name] = ControllerNode(
                 lambda tr: roles.make_controller(tr, model, cfg.controller, h), period
@@ -351,8 +370,11 @@ def tracking_outcome(
     return RunOutcome(result, metrics)
 
 
-def run_tracking(name: str, cfg: Config, floor: FloorMap) -> RunOutcome:
-    """Plan and track a scenario in one process, lock-step."""
+def run_tracking(
+    name: str, cfg: Config, floor: FloorMap, on_tick: TickHook | None = None
+) -> RunOutcome:
+    """Plan and track a scenario in one process, lock-step (``on_tick``: see
+    :data:`TickHook`)."""
     from flatfloor.runtime.recorder import Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture
@@ -369,7 +391,7 @@ def run_tracking(name: str, cfg: Config, floor: FloorMap) -> RunOutcome:
     for node in nodes.values():
         ex.add(node)
     ex.reset(0)
-    ex.run(setup.duration_ns + 1, stop=lambda: plant.left_floor)
+    _run(ex, setup.duration_ns + 1, lambda: plant.left_floor, on_tick)
 
     return tracking_outcome(
         setup, recorder.result(), plant.stats,
@@ -391,12 +413,15 @@ def check_start_on_floor(cfg: Config) -> None:
         )
 
 
-def run_scenario(name: str, cfg: Config, floor: FloorMap | None = None) -> RunOutcome:
-    """Run a scenario by name (``floor`` defaults to the one ``cfg.floor`` names)."""
+def run_scenario(
+    name: str, cfg: Config, floor: FloorMap | None = None, on_tick: TickHook | None = None
+) -> RunOutcome:
+    """Run a scenario by name (``floor`` defaults to the one ``cfg.floor`` names;
+    ``on_tick``: see :data:`TickHook`)."""
     from flatfloor.sim.floor import load_floor
 
     check_start_on_floor(cfg)
     floor = load_floor(cfg.floor) if floor is None else floor
     if name == "coast":
-        return run_coast(cfg, floor)
-    return run_tracking(name, cfg, floor)
+        return run_coast(cfg, floor, on_tick)
+    return run_tracking(name, cfg, floor, on_tick)

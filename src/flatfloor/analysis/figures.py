@@ -129,15 +129,38 @@ def plot_wheel(result: SimResult, fig: Figure | None = None, speed_limit: float 
     return fig
 
 
+def plot_errors(result: SimResult, fig: Figure | None = None) -> Figure:
+    """Tracking errors against time: ‖(x, y) − (x_ref, y_ref)‖ [cm] and |θ − θ_ref| [deg]."""
+    from matplotlib.figure import Figure
+
+    from flatfloor.model.se2 import wrap
+
+    fig = fig or Figure(figsize=(8, 4.5), layout="constrained")
+    ax_p, ax_h = fig.subplots(2, 1, sharex=True)
+    d = result.x[:, :3] - result.x_ref[:, :3]
+    ax_p.plot(result.t, 100 * np.hypot(d[:, 0], d[:, 1]), color="C3", lw=1.0)
+    ax_p.set_ylabel("e_xy [cm]")
+    ax_p.set_title("tracking error (truth against the plan)")
+    ax_h.plot(result.t, np.degrees(np.abs(wrap(d[:, 2]))), color="C4", lw=1.0)
+    ax_h.set_ylabel("e_θ [deg]")
+    ax_h.set_xlabel("t [s]")
+    for ax in (ax_p, ax_h):
+        ax.grid(True, alpha=0.3)
+        ax.set_ylim(bottom=0)
+    return fig
+
+
 def plot_thrusters(result: SimResult, ax: Axes | None = None) -> Axes:
     """Raster of the valve commands: one row per thruster, a bar while it is commanded open."""
     ax = _axes(ax, (8, 3.5))
     n = result.n_thrusters
     h = np.median(np.diff(result.t)) if len(result.t) > 1 else 0.1
     for i in range(n):
-        on = result.u[:, 1 + i] > 0.5
-        starts = result.t[on]
-        ax.broken_barh([(s, h) for s in starts], (i - 0.4, 0.8), facecolors=f"C{i % 10}")
+        on = np.concatenate(([False], result.u[:, 1 + i] > 0.5, [False]))
+        edges = np.flatnonzero(np.diff(on.astype(np.int8)))
+        starts, ends = edges[::2], edges[1::2]  # runs of consecutive open ticks
+        bars = [(result.t[a], (b - a) * h) for a, b in zip(starts, ends, strict=True)]
+        ax.broken_barh(bars, (i - 0.4, 0.8), facecolors=f"C{i % 10}")
     ax.set_yticks(range(n), [f"f{i}" for i in range(n)])
     ax.set_ylim(-0.6, n - 0.4)
     ax.set_xlim(result.t[0], result.t[-1] + h)
@@ -145,6 +168,17 @@ def plot_thrusters(result: SimResult, ax: Axes | None = None) -> Axes:
     ax.set_title("thruster firings")
     ax.grid(True, axis="x", alpha=0.3)
     return ax
+
+
+def decimated(result: SimResult, max_points: int = 5000) -> SimResult:
+    """Every k-th sample, so that no line has more than ``max_points`` points (long runs: a
+    figure cannot show more, and matplotlib's memory grows with the points)."""
+    k = -(-len(result.t) // max_points)
+    if k <= 1:
+        return result
+    sel = slice(None, None, k)
+    return SimResult(result.t[sel], result.x[sel], result.x_ref[sel], result.x_est[sel],
+                     result.y[sel], result.u[sel], result.meta)
 
 
 def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = None
@@ -157,11 +191,13 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
 
     matplotlib.use("Agg")
     out_dir.mkdir(parents=True, exist_ok=True)
+    lines = decimated(result)
     figs: dict[str, Figure] = {
-        "ground_track": plot_ground_track(result).figure,
-        "coordinates": plot_coordinates(result),
-        "velocities": plot_velocities(result),
-        "wheel": plot_wheel(result, speed_limit=speed_limit),
+        "ground_track": plot_ground_track(lines).figure,
+        "coordinates": plot_coordinates(lines),
+        "velocities": plot_velocities(lines),
+        "wheel": plot_wheel(lines, speed_limit=speed_limit),
+        "errors": plot_errors(lines),
         "thrusters": plot_thrusters(result).figure,
     }
     paths = []

@@ -156,7 +156,7 @@ class DaskBackend:
         except Exception:  # noqa: BLE001 - only sizes the queue
             n_workers = 1
         pending: dict[Any, RunSpec] = {}
-        queue = as_completed()
+        queue = as_completed(loop=client.loop)
 
         def fill() -> None:
             while len(pending) < 2 * n_workers:

@@ -220,9 +220,11 @@ class ResolvedCampaign:
         values: dict[str, Value] = {}
         seed = self.base_config.seed
         lists: dict[str, list[Any]] = {}
+        drawn: list[str] = []
         for slot in self.slots:
             d = slot.disp
             v = d.dist.draw(run_rng(c.seed, i, d.name), slot.length)
+            drawn.append(f"{d.name}={format_value(v)} from {d.dist}")
             if d.key == "seed":
                 seed = v
             elif d.index is not None:
@@ -242,13 +244,9 @@ class ResolvedCampaign:
 
             check_start_on_floor(cfg)
         except ConfigError as e:
-            drawn = ", ".join(f"{k}={format_value(v)}" for k, v in values.items())
-            if seed != self.base_config.seed:
-                drawn = ", ".join(filter(None, [f"seed={seed}", drawn]))
             raise CampaignError(
-                f"{e} — a draw the config rejects ({drawn or 'no draws'}); narrow the "
-                "dispersion, bound it with truncnormal(mean, std, low, high), or change "
-                "--seed"
+                f"--disperse: {e}; the config rejects this draw ({'; '.join(drawn)}): narrow "
+                "the dispersion or bound it, e.g. truncnormal(mean, std, low, high)"
             ) from None
         return RunSpec(i, c.scenario, int(seed), values, cfg, f"flatfloor-{self.fingerprint}-{i}")
 

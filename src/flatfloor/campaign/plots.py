@@ -5,9 +5,7 @@ errors against each dispersed parameter. The ``plot_*`` functions only draw onto
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,6 +14,7 @@ import numpy as np
 
 from flatfloor.campaign.criteria import Criterion
 from flatfloor.campaign.dispersion import format_value
+from flatfloor.campaign.files import atomic_write_with
 from flatfloor.campaign.stats import CampaignTable
 
 if TYPE_CHECKING:
@@ -119,25 +118,26 @@ def plot_scatter(x: Sequence[Any], y: np.ndarray, success: Sequence[bool], colum
 
 
 def _save(fig: Figure, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=100)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
 
 
-def figure_name(column: str) -> str:
-    """The PNG name of a dispersed column's scatter plot."""
-    return "scatter_" + re.sub(r"[^A-Za-z0-9_.-]", "_", column).strip("_") + ".png"
+def figure_name(key: str) -> str:
+    """The PNG name of a dispersed key's scatter plot."""
+    return "scatter_" + re.sub(r"[^A-Za-z0-9_.-]", "_", key).strip("_") + ".png"
+
+
+def _groups(columns: Sequence[str]) -> list[tuple[str, list[str]]]:
+    """Columns grouped by config key (``plant.thruster_force_scale[0…7]`` → one group)."""
+    groups: dict[str, list[str]] = {}
+    for c in columns:
+        groups.setdefault(c.split("[")[0], []).append(c)
+    return list(groups.items())
 
 
 def save_campaign_figures(table: CampaignTable, criteria: Sequence[Criterion],
                           folder: Path) -> list[Path]:
-    """Write ``histograms.png`` and one ``scatter_<column>.png`` per dispersed column into
-    ``folder``; return their paths."""
+    """Write ``histograms.png`` and one ``scatter_<key>.png`` per dispersed key into
+    ``folder`` (a key dispersed element-wise: one panel per element); return their paths."""
     from matplotlib.figure import Figure
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -153,13 +153,29 @@ def save_campaign_figures(table: CampaignTable, criteria: Sequence[Criterion],
     fig.suptitle(f"{len(table.records)} runs")
     _save(fig, folder / "histograms.png")
     out.append(folder / "histograms.png")
-    for column in table.columns:
-        fig = Figure(figsize=(4.2 * len(SCATTER_METRICS), 3.2), layout="constrained")
-        axes = fig.subplots(1, len(SCATTER_METRICS), squeeze=False).ravel()
-        x = table.values(column)
-        for ax, metric in zip(axes, SCATTER_METRICS, strict=True):
-            plot_scatter(x, table.metric(metric), table.success, column, metric, ax, criteria)
-        path = folder / figure_name(column)
+    for key, columns in _groups(table.columns):
+        if len(columns) == 1:
+            # one parameter: each error against it
+            column = columns[0]
+            fig = Figure(figsize=(4.2 * len(SCATTER_METRICS), 3.2), layout="constrained")
+            axes = fig.subplots(1, len(SCATTER_METRICS), squeeze=False).ravel()
+            x = table.values(column)
+            for ax, metric in zip(axes, SCATTER_METRICS, strict=True):
+                plot_scatter(x, table.metric(metric), table.success, column, metric, ax,
+                             criteria)
+        else:
+            # the elements of one list key: the position error against each element
+            ncol = min(4, len(columns))
+            nrow = math.ceil(len(columns) / ncol)
+            fig = Figure(figsize=(3.6 * ncol, 2.8 * nrow), layout="constrained")
+            axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+            for ax, column in zip(axes, columns, strict=False):
+                plot_scatter(table.values(column), table.metric("e_xy_m"), table.success,
+                             column, "e_xy_m", ax, criteria)
+            for ax in axes[len(columns):]:
+                ax.set_visible(False)
+            fig.suptitle(key)
+        path = folder / figure_name(key)
         _save(fig, path)
         out.append(path)
     return out

@@ -17,6 +17,7 @@ session, if any: it is replaced once the campaign completes again).
 from __future__ import annotations
 
 import contextlib
+import json
 import shlex
 import time
 from collections.abc import Callable, Sequence
@@ -26,10 +27,11 @@ from typing import Any
 
 from flatfloor.campaign.backends import Backend, LocalBackend
 from flatfloor.campaign.definition import Campaign, ResolvedCampaign, resolve
+from flatfloor.campaign.files import atomic_write_text
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
 from flatfloor.campaign.stats import CampaignTable, summarize
 from flatfloor.io.config import config_to_dict
-from flatfloor.io.outputs import atomic_write, prepare_out_dir, write_json
+from flatfloor.io.outputs import prepare_out_dir
 
 __all__ = ["CampaignReport", "run_campaign", "reproduce_command", "SUMMARY_FILES"]
 
@@ -200,16 +202,16 @@ def run_campaign(
     elapsed = time.perf_counter() - t0
     summary = _summary(resolved, table, backend, report, elapsed)
     report.summary = summary
-    atomic_write(out / "runs.csv", lambda f: f.write(table.to_csv()))
+    atomic_write_text(out / "runs.csv", table.to_csv())
     if figures:
         from flatfloor.campaign.plots import save_campaign_figures
 
         report.figures = save_campaign_figures(table, campaign.criteria, out / "figures")
-    write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     from flatfloor.campaign.report import render_summary_html
 
     page = render_summary_html(summary, report.figures)
-    atomic_write(out / "summary.html", lambda f: f.write(page))
+    atomic_write_text(out / "summary.html", page)
     return report
 
 

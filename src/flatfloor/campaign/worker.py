@@ -32,9 +32,21 @@ _RUN_LOCK = threading.Lock()
 
 
 def init_worker() -> None:
-    """Initialiser of a local worker process: Ctrl-C goes to the parent, which stops the
-    workers itself (so an interrupt leaves no half-run in any journal)."""
+    """Initialiser of a local worker process.
+
+    Ctrl-C goes to the coordinator, which stops the workers itself; and a worker whose
+    coordinator is gone (killed) exits within a second instead of waiting for work forever.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="flatfloor-parent-watch", daemon=True).start()
 
 
 def floor_for(cfg: FloorConfig) -> FloorMap:

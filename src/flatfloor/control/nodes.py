@@ -59,26 +59,48 @@ def message_trajectory(msg: PlannedTrajectory) -> Trajectory:
 
 
 class PlannerNode(Node):
-    """Publishes the planned trajectory on ``/planner/trajectory`` when reset.
+    """Publishes the planned trajectory on ``/planner/trajectory``.
+
+    A closed plan flown for several laps is published a window of two laps at a time, anew at
+    the start of each lap, so the controller (which rebuilds its gains for each trajectory it
+    receives) never holds more than two laps however long the run.
 
     Parameters
     ----------
-    trajectory : the plan to follow (made by :class:`~flatfloor.control.planner.Planner`)
+    trajectory : the plan to follow (made by :class:`~flatfloor.control.planner.Planner`);
+        for ``laps`` > 1, one lap of a closed plan
     period_ns : node period [ns]
+    laps : how many times the plan is flown
     """
 
     name = "planner"
     inputs: Mapping[str, Port] = {}
     outputs = {"trajectory": Port("/planner/trajectory", PlannedTrajectory)}
 
-    def __init__(self, trajectory: Trajectory, period_ns: int) -> None:
+    def __init__(self, trajectory: Trajectory, period_ns: int, laps: int = 1) -> None:
         self.trajectory = trajectory
         self.period_ns = period_ns
+        self.laps = laps
+        self.lap_ns = int(round(trajectory.duration * NS_PER_S))
+
+    def window(self, lap: int) -> Trajectory:
+        """The plan for laps ``lap`` and ``lap + 1`` (the last lap alone)."""
+        if self.laps == 1:
+            return self.trajectory
+        lap_s = self.lap_ns / NS_PER_S
+        laps = range(lap, min(lap + 2, self.laps))
+        return Trajectory.concatenate(
+            [self.trajectory.shifted(k * lap_s) for k in laps]
+        )
 
     def reset(self, t_ns: int) -> dict[str, Message]:
-        return {"trajectory": trajectory_message(t_ns, self.trajectory)}
+        return {"trajectory": trajectory_message(t_ns, self.window(0))}
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        if self.laps > 1 and t_ns > 0 and t_ns % self.lap_ns == 0:
+            lap = t_ns // self.lap_ns
+            if lap < self.laps:
+                return {"trajectory": trajectory_message(t_ns, self.window(lap))}
         return {}
 
 

@@ -297,6 +297,9 @@ class ScenarioConfig(Section):
     states: Annotated[int, Field(strict=True, ge=3)] = Field(
         40, description="circle: states on the lap (semicircle: the first half of them)"
     )
+    laps: Annotated[int, Field(strict=True, ge=1)] = Field(
+        1, description="circle: laps (the one-lap plan repeated; for long runs)"
+    )
     line_from: Vec2 = Field((0.0, 1.5), description="line: start at rest [m]")
     line_to: Vec2 = Field((2.0, 1.5), description="line: end at rest [m]")
     line_duration: Positive = Field(60.0, description="line: planned move [s]")

@@ -309,47 +309,55 @@ def _body_twist(theta: float, vx: float, vy: float) -> tuple[float, float]:
     return c * vx + s * vy, -s * vx + c * vy
 
 
-def _odometry_values(x: NDArray[np.float64], pose_cov: Any, twist_cov: Any) -> tuple[Any, ...]:
-    px, py, th, vx, vy, om = (float(v) for v in x[:6])
-    bx, by = _body_twist(th, vx, vy)
+def _odometry_values(x: list[float], pose_cov: Any, twist_cov: Any) -> tuple[Any, ...]:
+    """Odometry's pose, pose covariance, twist and twist covariance of a state (a list)."""
+    px, py, th, vx, vy, om = x[:6]
+    c, s = math.cos(th), math.sin(th)
     return (
         px, py, 0.0, 0.0, 0.0, math.sin(0.5 * th), math.cos(0.5 * th), *pose_cov,
-        bx, by, 0.0, 0.0, 0.0, om, *twist_cov,
+        c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0, 0.0, om, *twist_cov,
     )
 
 
-def _estimate_covariances(x: NDArray[np.float64], p: NDArray[np.float64]
-                          ) -> tuple[list[float], list[float]]:
-    """Odometry's 6 × 6 pose and twist covariances from the 7 × 7 state covariance."""
-    pose = np.zeros((6, 6))
-    idx = [0, 1, 5]  # x, y, yaw in (x, y, z, roll, pitch, yaw)
-    pose[np.ix_(idx, idx)] = p[:3, :3]
-    c, s = math.cos(float(x[2])), math.sin(float(x[2]))
-    r = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world → body for (vx, vy, ω)
-    twist = np.zeros((6, 6))
-    idx = [0, 1, 5]  # vx, vy, wz in (vx, vy, vz, wx, wy, wz)
-    twist[np.ix_(idx, idx)] = r @ p[3:6, 3:6] @ r.T
-    return pose.ravel().tolist(), twist.ravel().tolist()
+_POSE_SLOTS = tuple(6 * i + j for i in (0, 1, 5) for j in (0, 1, 5))
+"""Odometry's covariance entries of (x, y, yaw) in (x, y, z, roll, pitch, yaw); the same
+places hold (vx, vy, wz) in the twist's (vx, vy, vz, wx, wy, wz)."""
+
+
+def _estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], list[float]]:
+    """Odometry's 6 × 6 pose and twist covariances from the 7 × 7 state covariance (row-major
+    list): the (x, y, θ) block, and the (ẋ, ẏ, θ̇) block rotated into the body frame."""
+    pose = [0.0] * 36
+    twist = [0.0] * 36
+    c, s = math.cos(theta), math.sin(theta)
+    r = ((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))  # world → body for (vx, vy, ω)
+    v = [p[7 * (3 + i) + 3: 7 * (3 + i) + 6] for i in range(3)]
+    rv = [[sum(r[i][k] * v[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    for n, slot in enumerate(_POSE_SLOTS):
+        i, j = divmod(n, 3)
+        pose[slot] = p[7 * i + j]
+        twist[slot] = rv[i][0] * r[j][0] + rv[i][1] * r[j][1] + rv[i][2] * r[j][2]
+    return pose, twist
 
 
 # ----------------------------------------------------------------------------- encode
 
 
 def _enc_platform_state(m: PlatformState) -> bytes:
-    x = np.asarray(m.x, dtype=float)
+    x = m.x.tolist()
     return _PLATFORM_STATE.pack(
         _ENCAPSULATION, *_stamp(m.stamp_ns), _NW, _W, _NB, _B,
-        *_odometry_values(x, _ZERO36, _ZERO36), *x.tolist(),
+        *_odometry_values(x, _ZERO36, _ZERO36), *x,
     )
 
 
 def _enc_state_estimate(m: StateEstimate) -> bytes:
-    x = np.asarray(m.x, dtype=float)
-    p = np.asarray(m.covariance, dtype=float)
-    pose_cov, twist_cov = _estimate_covariances(x, p)
+    x = m.x.tolist()
+    p = np.asarray(m.covariance, dtype=float).ravel().tolist()
+    pose_cov, twist_cov = _estimate_covariances(x[2], p)
     return _STATE_ESTIMATE.pack(
         _ENCAPSULATION, *_stamp(m.stamp_ns), _NW, _W, _NB, _B,
-        *_odometry_values(x, pose_cov, twist_cov), *x.tolist(), *p.ravel().tolist(),
+        *_odometry_values(x, pose_cov, twist_cov), *x, *p,
     )
 
 
@@ -433,17 +441,21 @@ class _Writer:
 def _enc_trajectory(m: PlannedTrajectory) -> bytes:
     w = _Writer()
     w.header(m.stamp_ns, WORLD_FRAME)
-    t = np.asarray(m.t, dtype=float)
-    x = np.asarray(m.x, dtype=float)
-    u = np.asarray(m.u, dtype=float)
-    dx = np.asarray(m.dx, dtype=float)
+    t = np.asarray(m.t, dtype=float).tolist()
+    x = np.asarray(m.x, dtype=float).tolist()
+    u = np.asarray(m.u, dtype=float).tolist()
+    dx = np.asarray(m.dx, dtype=float).tolist()
     w.pack("I", len(t))
-    n = u.shape[1] - 1
+    n = len(u[0]) - 1 if u else 0
+    if t:
+        w._align(8)
+    # a knot: 16 doubles, the forces' count, 4 bytes of padding, the forces; it ends on an
+    # 8-byte boundary, so every knot has the same layout
+    knot = struct.Struct(f"<16dI4x{n}d" if n else "<16dI")
     for k in range(len(t)):
-        w.pack(f"{1 + 7 + 7 + 1}d", t[k], *x[k].tolist(), *dx[k].tolist(), u[k, 0])
-        w.pack("I", n)
-        if n:
-            w.pack(f"{n}d", *u[k, 1:].tolist())
+        if not n and k:
+            w._align(8)
+        w.buf += knot.pack(t[k], *x[k], *dx[k], u[k][0], n, *u[k][1:])
     return bytes(w.buf)
 
 
@@ -765,7 +777,7 @@ def _planar(x: Any) -> dict[str, float]:
 
 def _odometry_dict(stamp: int, x: Any, pose_cov: list[float], twist_cov: list[float]
                    ) -> dict[str, Any]:
-    v = _odometry_values(np.asarray(x, dtype=float), pose_cov, twist_cov)
+    v = _odometry_values(np.asarray(x, dtype=float).tolist(), pose_cov, twist_cov)
     return {
         "header": _header(stamp, WORLD_FRAME),
         "child_frame_id": BODY_FRAME,
@@ -791,7 +803,7 @@ def to_ros(msg: Message) -> dict[str, Any]:
                 "state": _planar(msg.x)}
     if isinstance(msg, StateEstimate):
         p = np.asarray(msg.covariance, dtype=float)
-        pose_cov, twist_cov = _estimate_covariances(np.asarray(msg.x, dtype=float), p)
+        pose_cov, twist_cov = _estimate_covariances(float(msg.x[2]), p.ravel().tolist())
         return {"odometry": _odometry_dict(s, msg.x, pose_cov, twist_cov),
                 "state": _planar(msg.x), "covariance": p.ravel().tolist()}
     if isinstance(msg, MocapPose):

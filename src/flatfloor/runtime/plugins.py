@@ -332,6 +332,19 @@ def resolve(role_name: str, type_name: str) -> type:
     return found
 
 
+def _one_line(e: Exception) -> str:
+    """An exception as one line; a pydantic validation error as ``key: what``."""
+    errors = getattr(e, "errors", None)
+    if callable(errors):
+        try:
+            first = errors()[0]
+            loc = ".".join(str(p) for p in first["loc"])
+            return f"{loc}: {first['msg']}" if loc else str(first["msg"])
+        except (TypeError, KeyError, IndexError):
+            pass
+    return f"{type(e).__name__}: {e}"
+
+
 def _build(role_name: str, cls: type, *args: Any) -> Any:
     role = ROLES[role_name]
     builder = _builder(role, cls)
@@ -342,7 +355,7 @@ def _build(role_name: str, cls: type, *args: Any) -> Any:
         obj = builder(*args)
     except (ValueError, TypeError) as e:
         raise ConfigError(
-            f"{role_name}: {cls.__name__} could not be built: {type(e).__name__}: {e}"
+            f"{role_name}: {cls.__name__} could not be built: {_one_line(e)}"
         ) from None
     for attr in role.attributes:
         if not hasattr(obj, attr):

@@ -1,0 +1,695 @@
+"""The run report: metrics, figures and ``report.html`` from a run or from MCAP logs.
+
+``report.html`` is one self-contained file (no network needed to view it): the metrics beside
+the paper's Table 2, an animated replay of the run on the floor's height map (platform
+outline and heading, thruster firings, reference and actual track; play, pause, speed,
+scrub), every figure inlined as PNG, and the configuration used.
+
+From a log (:func:`run_from_log`) the run is rebuilt as the recorder sampled it: at each
+sample time (the truth's stamps on the controller's period; in a hardware recording without
+truth, the reference's stamps, and the truth is then the motion capture) every other topic
+holds its latest message by log time. So a simulated run's log gives back the run's metrics:
+the tracking errors exactly, the actuator statistics from ``/plant/stats`` (estimated from the
+commands where a recording has none) and the timings from the ``flatfloor.run`` metadata.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flatfloor.analysis.metrics import METRIC_KEYS, compute_metrics
+from flatfloor.analysis.result import SimResult
+from flatfloor.errors import FlatfloorError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from flatfloor.io.mcap_log import LogData, TopicData
+
+FIGURE_NAMES = ("ground_track", "coordinates", "velocities", "wheel", "thrusters")
+
+PAPER_TABLE2: tuple[dict[str, Any], ...] = (
+    {"label": "Simulated circle, flat floor", "scenario": "circle", "floor": "flat",
+     "e_x_m": 0.0238, "e_y_m": 0.0224, "e_xy_m": 0.0327, "e_theta_deg": 4.52},
+    {"label": "Simulated circle, with the floor map", "scenario": "circle", "floor": "map",
+     "e_x_m": 0.0566, "e_y_m": 0.0506, "e_xy_m": 0.0759, "e_theta_deg": 4.36},
+    {"label": "Hardware, straight line", "scenario": "line", "floor": "hardware",
+     "e_x_m": 0.256, "e_y_m": 0.200, "e_xy_m": 0.325, "e_theta_deg": 23.8},
+    {"label": "Hardware, semicircle", "scenario": "semicircle", "floor": "hardware",
+     "e_x_m": 0.317, "e_y_m": 0.311, "e_xy_m": 0.444, "e_theta_deg": 51.2},
+)
+"""The paper's Table 2 (Bredenbeck et al.): mean tracking errors."""
+
+_ROWS: tuple[tuple[str, str, float, str], ...] = (
+    # key, label, scale, format
+    ("e_x_m", "e<sub>x</sub> [cm]", 100.0, "{:.2f}"),
+    ("e_y_m", "e<sub>y</sub> [cm]", 100.0, "{:.2f}"),
+    ("e_xy_m", "e<sub>xy</sub> [cm]", 100.0, "{:.2f}"),
+    ("e_theta_deg", "e<sub>θ</sub> [°]", 1.0, "{:.2f}"),
+    ("max_e_xy_m", "max e<sub>xy</sub> [cm]", 100.0, "{:.2f}"),
+    ("firings_per_s", "firings [1/s]", 1.0, "{:.2f}"),
+    ("valve_open_s", "valve-open time [s]", 1.0, "{:.1f}"),
+    ("impulse_Ns", "impulse [N s]", 1.0, "{:.1f}"),
+    ("wheel_saturated_s", "wheel saturated [s]", 1.0, "{:.1f}"),
+    ("duration_s", "duration [s]", 1.0, "{:.1f}"),
+    ("wall_time_s", "wall time [s]", 1.0, "{:.2f}"),
+    ("plan_time_s", "planning time [s]", 1.0, "{:.2f}"),
+)
+
+MAX_REPLAY_FRAMES = 6000
+
+
+class ReportError(FlatfloorError):
+    """A log that has too little in it for a report."""
+
+
+@dataclass
+class Geometry:
+    """What the replay draws of the platform: radius [m], thruster positions (n, 2) [m] and
+    force directions (n, 2), body frame; the wheel's speed limit [rad/s]."""
+
+    radius: float
+    positions: NDArray[np.float64]
+    directions: NDArray[np.float64]
+    forces: NDArray[np.float64]
+    wheel_speed_limit: float
+
+
+@dataclass
+class ReportRun:
+    """One run as the report shows it.
+
+    result : the sampled run; metrics : the ``metrics.json`` keys; config : the configuration
+    as plain data (None if unknown); info : scenario, source, versions, … (strings);
+    geometry : the platform drawn in the replay; figures : name → PNG path (made if empty)
+    """
+
+    label: str
+    result: SimResult
+    metrics: dict[str, Any]
+    config: dict[str, Any] | None
+    info: dict[str, str]
+    geometry: Geometry
+    figures: dict[str, Path] = field(default_factory=dict)
+    topics: dict[str, tuple[str, int]] = field(default_factory=dict)
+    """topic → (ROS 2 type, message count) for a run read from a log."""
+
+    @property
+    def scenario(self) -> str:
+        return self.info.get("scenario", "")
+
+    @property
+    def floor_map(self) -> str:
+        return str(((self.config or {}).get("floor") or {}).get("map", "unknown"))
+
+
+# ----------------------------------------------------------------------------- config
+
+
+def _config_model(config: dict[str, Any] | None) -> Any:
+    """The :class:`~flatfloor.io.config.Config` of logged config data (defaults if None or
+    if it no longer validates)."""
+    from flatfloor.io.config import Config, build_config
+
+    if config is None:
+        return Config()
+    raw = {k: v for k, v in config.items() if k != "plant"}
+    platform = dict(config.get("platform") or {})
+    plant = {k: v for k, v in (config.get("plant") or {}).items() if platform.get(k) != v}
+    raw["plant"] = plant
+    try:
+        return build_config(raw, "logged config")
+    except FlatfloorError:
+        return Config()
+
+
+def geometry_of(config: dict[str, Any] | None) -> Geometry:
+    """The platform of a configuration (as the controller models it; the default platform
+    when there is no configuration)."""
+    from flatfloor.model.platform import Platform
+
+    cfg = _config_model(config)
+    p = Platform.from_config(cfg.platform)
+    return Geometry(p.radius, np.array(p.positions), np.array(p.directions),
+                    np.array(p.forces), float(cfg.plant.wheel_speed_limit))
+
+
+# ----------------------------------------------------------------------------- from a log
+
+
+def _zoh(rows_ns: NDArray[np.int64], td: TopicData | None, width: int,
+         extract: Callable[[Any], Any], fill: float) -> NDArray[np.float64]:
+    """Each row's latest message of a topic by log time (zero-order hold), shape (M, width)."""
+    out = np.full((len(rows_ns), width), fill, dtype=float)
+    if td is None or not td.messages:
+        return out
+    idx = np.searchsorted(td.log_times, rows_ns, side="right") - 1
+    ok = idx >= 0
+    if ok.any():
+        values = np.array([extract(m) for m in td.messages], dtype=float).reshape(-1, width)
+        out[ok] = values[idx[ok]]
+    return out
+
+
+def _last_per_stamp(td: TopicData) -> tuple[NDArray[np.int64], list[Any]]:
+    stamps = np.array([m.stamp_ns for m in td.messages], dtype=np.int64)
+    order = np.argsort(stamps, kind="stable")
+    stamps = stamps[order]
+    msgs = [td.messages[i] for i in order]
+    keep = np.append(stamps[1:] != stamps[:-1], True)
+    return stamps[keep], [m for m, k in zip(msgs, keep, strict=True) if k]
+
+
+def result_from_log(log: LogData) -> tuple[SimResult, dict[str, Any]]:
+    """Rebuild the sampled run of a log.
+
+    Returns the :class:`SimResult` and what else the metrics need: ``stats`` (the last
+    ``/plant/stats`` values or None), ``trajectory_end_s``, ``truth_from`` (the topic the
+    truth came from).
+
+    Raises
+    ------
+    ReportError : no truth and no motion-capture pose in the log
+    """
+    from flatfloor.runtime.messages import (
+        MocapPose,
+        PlannedTrajectory,
+        PlatformState,
+        ReferenceState,
+        StateEstimate,
+        ThrusterCommand,
+        WheelCommand,
+        WheelEncoder,
+    )
+
+    truth = log.first_of(PlatformState, preferred="/truth/state")
+    mocap = log.first_of(MocapPose, preferred="/mocap/pose")
+    ref = log.first_of(ReferenceState, preferred="/controller/reference")
+    est = log.first_of(StateEstimate, preferred="/observer/estimate")
+    enc = log.first_of(WheelEncoder, preferred="/wheel/encoder")
+    thr = log.first_of(ThrusterCommand, preferred="/cmd/thrusters")
+    whl = log.first_of(WheelCommand, preferred="/cmd/wheel")
+    traj = log.first_of(PlannedTrajectory, preferred="/planner/trajectory")
+    if truth is None and mocap is None:
+        found = ", ".join(sorted({*log.topics, *log.other_topics})) or "no topics"
+        raise ReportError(
+            f"{log.path}: no flatfloor topics to report on: needs /truth/state "
+            f"(nav_msgs/Odometry or flatfloor_msgs/PlatformState) or /mocap/pose "
+            f"(geometry_msgs/PoseStamped), found {found}"
+        )
+    end_ns: int | None = int(ref.log_times[-1]) if ref is not None and ref.messages else None
+    if truth is not None:
+        rows, truth_msgs = _last_per_stamp(truth)
+        if end_ns is not None:
+            keep = rows <= end_ns
+            rows = rows[keep]
+            truth_msgs = [m for m, k in zip(truth_msgs, keep, strict=True) if k]
+        x = np.array([m.x for m in truth_msgs], dtype=float).reshape(-1, 7)
+        truth_from = truth.topic
+    else:
+        assert mocap is not None
+        rows = (np.unique(ref.log_times) if ref is not None else np.unique(mocap.log_times))
+        x = np.full((len(rows), 7), np.nan)
+        x[:, :6] = _zoh(rows, mocap, 6, lambda m: m.as_vector(), np.nan)
+        truth_from = mocap.topic
+        x[:, 6] = _zoh(rows, enc, 1, lambda m: m.speed, np.nan)[:, 0]
+        if len(rows) > 2 and not np.isfinite(x[:, 3]).any():
+            t = rows / 1e9
+            ok = np.isfinite(x[:, 0])
+            if ok.sum() > 2:
+                for i in range(3):
+                    xi = np.unwrap(x[ok, i]) if i == 2 else x[ok, i]
+                    x[ok, 3 + i] = np.gradient(xi, t[ok])
+    if len(rows) == 0:
+        raise ReportError(f"{log.path}: the log holds no samples")
+    result = SimResult(
+        t=rows / 1e9,
+        x=x,
+        x_ref=_zoh(rows, ref, 7, lambda m: m.x, np.nan),
+        x_est=_zoh(rows, est, 7, lambda m: m.x, np.nan),
+        y=np.column_stack([
+            _zoh(rows, mocap, 6, lambda m: m.as_vector(), np.nan),
+            _zoh(rows, enc, 1, lambda m: m.speed, np.nan),
+        ]),
+        u=np.column_stack([
+            _zoh(rows, whl, 1, lambda m: m.torque, 0.0),
+            _zoh(rows, thr, _n_thrusters(thr), lambda m: m.on, 0.0),
+        ]),
+    )
+    stats_td = log.topics.get("/plant/stats")
+    stats = None
+    if stats_td is not None and stats_td.messages:
+        s = stats_td.messages[-1]
+        stats = {"impulse_Ns": s.impulse_Ns, "valve_open_s": s.valve_open_s,  # type: ignore[attr-defined]
+                 "wheel_saturated_s": s.wheel_saturated_s}  # type: ignore[attr-defined]
+    traj_end = None
+    if traj is not None and traj.messages:
+        tr = traj.messages[-1]
+        traj_end = float(tr.t[-1]) if len(tr.t) else None  # type: ignore[attr-defined]
+        result.meta["trajectory_knots"] = tr
+    return result, {"stats": stats, "trajectory_end_s": traj_end, "truth_from": truth_from}
+
+
+def _n_thrusters(td: TopicData | None) -> int:
+    if td is None or not td.messages:
+        return 8
+    return len(td.messages[0].on)  # type: ignore[attr-defined]
+
+
+def _float_or_none(v: str | None) -> float | None:
+    if v is None or v in ("", "None", "null"):
+        return None
+    try:
+        return float(v)
+    except ValueError:
+        return None
+
+
+def metrics_from_log(log: LogData, result: SimResult, extra: dict[str, Any],
+                     geometry: Geometry) -> dict[str, Any]:
+    """``metrics.json`` of a log: tracking errors from the rebuilt run; impulse, valve time
+    and wheel saturation from ``/plant/stats`` (else from the commands and the encoder);
+    duration and timings from the ``flatfloor.run`` metadata (else the plan's end and None)."""
+    run = log.metadata.get("flatfloor.run", {})
+    duration = _float_or_none(run.get("duration_s"))
+    t_last = float(result.t[-1])
+    if duration is None:
+        end = extra.get("trajectory_end_s")
+        duration = min(end, t_last) if end is not None else t_last
+    stats = extra.get("stats")
+    if stats is None:
+        dt = np.diff(result.t, append=result.t[-1] + (np.median(np.diff(result.t))
+                                                       if len(result.t) > 1 else 0.0))
+        on = result.u[:, 1:] > 0.5
+        forces = geometry.forces if len(geometry.forces) == on.shape[1] else np.full(
+            on.shape[1], 10.0)
+        speed = result.x[:, 6] if np.isfinite(result.x[:, 6]).any() else result.y[:, 6]
+        sat = np.abs(np.nan_to_num(speed)) >= 0.999 * geometry.wheel_speed_limit
+        stats = {
+            "valve_open_s": float(np.sum(on.sum(axis=1) * dt)),
+            "impulse_Ns": float(np.sum((on * forces).sum(axis=1) * dt)),
+            "wheel_saturated_s": float(np.sum(sat * dt)),
+        }
+    wall = _float_or_none(run.get("wall_time_s"))
+    plan = _float_or_none(run.get("plan_time_s"))
+    m = compute_metrics(result, duration_s=duration, wall_time_s=wall or 0.0,
+                        plan_time_s=plan or 0.0, **stats)
+    m["wall_time_s"] = wall
+    m["plan_time_s"] = plan
+    return {k: m[k] for k in METRIC_KEYS}
+
+
+def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
+    """A :class:`ReportRun` from an MCAP log (of a run, or a recording of the platform)."""
+    from flatfloor.io.mcap_log import read_log
+
+    log = read_log(path)
+    result, extra = result_from_log(log)
+    config = log.config()
+    geometry = geometry_of(config)
+    metrics = metrics_from_log(log, result, extra, geometry)
+    info = dict(log.metadata.get("flatfloor", {}))
+    info.setdefault("scenario", log.metadata.get("flatfloor.run", {}).get("scenario", ""))
+    info["source"] = str(path)
+    info["truth"] = extra["truth_from"]
+    if not log.complete:
+        info["note"] = "the log ends without its summary: the run that wrote it did not finish"
+    topics = {t: (td.type_name, len(td.messages)) for t, td in sorted(log.topics.items())}
+    topics.update({t: (ty, 0) for t, ty in log.other_topics.items()})
+    return ReportRun(label or Path(path).parent.name or Path(path).stem, result, metrics,
+                     config, info, geometry, topics=topics)
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def comparison_figures(runs: Sequence[ReportRun], out_dir: Path) -> dict[str, Path]:
+    """Figures with the runs overlaid: ground track, coordinates, tracking errors, wheel and
+    thruster firings. Returns name → PNG path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    colors = ("C0", "C3", "C2", "C4")
+    figs: dict[str, Figure] = {}
+
+    fig = Figure(figsize=(6.5, 6), layout="constrained")
+    ax = fig.add_subplot()
+    for k, run in enumerate(runs):
+        r, c = run.result, colors[k % 4]
+        if np.isfinite(r.x_ref[:, 0]).any():
+            ax.plot(r.x_ref[:, 0], r.x_ref[:, 1], "--", color=c, lw=0.9, alpha=0.6,
+                    label=f"{run.label}: reference")
+        ax.plot(r.x[:, 0], r.x[:, 1], color=c, lw=1.5, label=f"{run.label}: actual")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="ground track")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    figs["compare_ground_track"] = fig
+
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    for k, run in enumerate(runs):
+        r, c = run.result, colors[k % 4]
+        for i, (ax, scale) in enumerate(zip(axes, (1.0, 1.0, 180 / np.pi), strict=True)):
+            xi = np.unwrap(r.x[:, i]) if i == 2 else r.x[:, i]
+            ax.plot(r.t, scale * xi, color=c, lw=1.2, label=run.label)
+            ok = np.isfinite(r.x_ref[:, i])
+            if ok.any():
+                ri = r.x_ref[:, i].copy()
+                if i == 2:
+                    ri[ok] = np.unwrap(ri[ok])
+                    ri += 2 * np.pi * np.round((xi[ok][0] - ri[ok][0]) / (2 * np.pi))
+                ax.plot(r.t, scale * ri, "--", color=c, lw=0.8, alpha=0.6)
+    for ax, lab in zip(axes, ("x [m]", "y [m]", "θ [deg]"), strict=True):
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("coordinates (dashed: reference)")
+    axes[-1].set_xlabel("t [s]")
+    figs["compare_coordinates"] = fig
+
+    fig = Figure(figsize=(8, 4.5), layout="constrained")
+    ax_xy, ax_th = fig.subplots(2, 1, sharex=True)
+    from flatfloor.model.se2 import wrap
+
+    for k, run in enumerate(runs):
+        r, c = run.result, colors[k % 4]
+        d = r.x[:, :3] - r.x_ref[:, :3]
+        ax_xy.plot(r.t, 100 * np.hypot(d[:, 0], d[:, 1]), color=c, lw=1.0, label=run.label)
+        ax_th.plot(r.t, np.degrees(np.abs(wrap(d[:, 2]))), color=c, lw=1.0)
+    ax_xy.set(ylabel="e_xy [cm]", title="tracking errors")
+    ax_th.set(ylabel="|e_θ| [deg]", xlabel="t [s]")
+    for ax in (ax_xy, ax_th):
+        ax.grid(True, alpha=0.3)
+    ax_xy.legend(fontsize=8)
+    figs["compare_errors"] = fig
+
+    fig = Figure(figsize=(8, 4.5), layout="constrained")
+    ax_t, ax_w = fig.subplots(2, 1, sharex=True)
+    for k, run in enumerate(runs):
+        r, c = run.result, colors[k % 4]
+        ax_t.step(r.t, r.u[:, 0], where="post", color=c, lw=0.9, label=run.label)
+        w = r.x[:, 6] if np.isfinite(r.x[:, 6]).any() else r.y[:, 6]
+        ax_w.plot(r.t, w, color=c, lw=1.0)
+    lim = runs[0].geometry.wheel_speed_limit
+    for s in (-lim, lim):
+        ax_w.axhline(s, color="r", ls=":", lw=1.0)
+    ax_t.set(ylabel="τ [N m]", title="reaction wheel")
+    ax_w.set(ylabel="ω_w [rad/s]", xlabel="t [s]")
+    for ax in (ax_t, ax_w):
+        ax.grid(True, alpha=0.3)
+    ax_t.legend(fontsize=8)
+    figs["compare_wheel"] = fig
+
+    fig = Figure(figsize=(8, 1.2 + 1.6 * len(runs)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(runs), 1, sharex=True))
+    from flatfloor.analysis.figures import plot_thrusters
+
+    for ax, run in zip(axes, runs, strict=True):
+        plot_thrusters(run.result, ax)
+        ax.set_title(f"thruster firings: {run.label}", fontsize=9)
+    figs["compare_thrusters"] = fig
+
+    return {name: _save(f, out_dir / f"{name}.png") for name, f in figs.items()}
+
+
+# ----------------------------------------------------------------------------- floor image
+
+
+def floor_image(config: dict[str, Any] | None, px_per_m: float = 60.0
+                ) -> tuple[str, list[float], list[float]] | None:
+    """The floor's height map over its usable area as a PNG data URI, the area's extent
+    ``[x_min, x_max, y_min, y_max]`` [m] and the height range shown ``[lo, hi]`` [mm]; None
+    for a flat floor or a map that cannot be loaded."""
+    from PIL import Image
+
+    from flatfloor.sim.floor import load_floor
+
+    cfg = _config_model(config)
+    if cfg.floor.map == "flat":
+        return None
+    try:
+        floor = load_floor(cfg.floor)
+    except (FlatfloorError, OSError):
+        return None
+    ax, ay = (float(v) for v in cfg.floor.area)
+    nx, ny = max(2, int(ax * px_per_m)), max(2, int(ay * px_per_m))
+    xs = (np.arange(nx) + 0.5) / nx * ax - ax / 2
+    ys = ay / 2 - (np.arange(ny) + 0.5) / ny * ay  # image row 0 is the top (max y)
+    h = np.asarray(floor.height(xs[None, :], ys[:, None]), dtype=float) * 1000.0
+    lo, hi = float(np.min(h)), float(np.max(h))
+    v = (h - lo) / (hi - lo) if hi > lo else np.zeros_like(h)
+    rgb = _colormap(v)
+    buf = io.BytesIO()
+    Image.fromarray(rgb, "RGB").save(buf, format="PNG", optimize=True)
+    uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+    return uri, [-ax / 2, ax / 2, -ay / 2, ay / 2], [lo, hi]
+
+
+_CMAP_STOPS = np.array([  # low → high: deep blue-grey, teal, sand, warm white
+    [0.00, 46, 72, 110],
+    [0.35, 64, 132, 150],
+    [0.65, 196, 186, 146],
+    [1.00, 250, 240, 222],
+])
+
+
+def _colormap(v: NDArray[np.float64]) -> NDArray[np.uint8]:
+    """A muted height colour map (RGB uint8) for values in [0, 1]."""
+    s = _CMAP_STOPS
+    out = np.empty((*v.shape, 3))
+    for c in range(3):
+        out[..., c] = np.interp(v, s[:, 0], s[:, 1 + c])
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+def colormap_css() -> str:
+    """The height colour map as a CSS gradient (for the legend)."""
+    stops = ", ".join(f"rgb({int(r)},{int(g)},{int(b)}) {p * 100:.0f}%" for p, r, g, b in
+                      _CMAP_STOPS)
+    return f"linear-gradient(to right, {stops})"
+
+
+# ----------------------------------------------------------------------------- HTML
+
+
+def _replay_data(run: ReportRun) -> dict[str, Any]:
+    r = run.result
+    n = len(r.t)
+    step = max(1, math.ceil(n / MAX_REPLAY_FRAMES))
+    k = np.arange(0, n, step)
+
+    def arr(a: NDArray[np.float64], digits: int = 4) -> list[float | None]:
+        a = np.round(np.asarray(a, dtype=float), digits)
+        return [None if not math.isfinite(v) else float(v) for v in a]
+
+    on = r.u[:, 1:] > 0.5
+    if step > 1:  # a firing anywhere in a frame's window shows in that frame
+        on = np.array([on[i:i + step].any(axis=0) for i in k]).reshape(len(k), -1)
+    else:
+        on = on[k]
+    bits = (on * (1 << np.arange(on.shape[1]))).sum(axis=1).astype(int).tolist()
+    wheel = r.x[:, 6] if np.isfinite(r.x[:, 6]).any() else r.y[:, 6]
+    g = run.geometry
+    return {
+        "label": run.label,
+        "t": arr(r.t[k], 3),
+        "x": arr(r.x[k, 0]), "y": arr(r.x[k, 1]), "th": arr(r.x[k, 2]),
+        "rx": arr(r.x_ref[k, 0]), "ry": arr(r.x_ref[k, 1]), "rth": arr(r.x_ref[k, 2]),
+        "ex": arr(r.x_est[k, 0]), "ey": arr(r.x_est[k, 1]),
+        "on": bits,
+        "wheel": arr(wheel[k], 2),
+        "tau": arr(r.u[k, 0], 3),
+        "radius": g.radius,
+        "thrusters": [[float(p[0]), float(p[1]), float(d[0]), float(d[1])]
+                      for p, d in zip(g.positions, g.directions, strict=True)],
+        "wheel_limit": g.wheel_speed_limit,
+    }
+
+
+def _png_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+
+
+def paper_column(scenario: str, floor_map: str) -> int | None:
+    """Which column of the paper's Table 2 a run compares with (None: none)."""
+    if scenario == "circle":
+        return 0 if floor_map == "flat" else 1
+    if scenario == "line":
+        return 2
+    if scenario == "semicircle":
+        return 3
+    return None
+
+
+def _fmt(v: Any, scale: float, fmt: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return fmt.format(v * scale)
+
+
+def metrics_table_html(runs: Sequence[ReportRun]) -> str:
+    """The metrics of the runs with the paper's Table 2 beside them."""
+    cols = [paper_column(r.scenario, r.floor_map) for r in runs]
+    head = "".join(f'<th class="run run{i}">{html.escape(r.label)}<br><span class="sub">'
+                   f'{html.escape(r.scenario or "run")}, floor {html.escape(r.floor_map)}'
+                   f"</span></th>" for i, r in enumerate(runs))
+    head += "".join(
+        f'<th class="paper{" match" if j in cols else ""}">{html.escape(p["label"])}</th>'
+        for j, p in enumerate(PAPER_TABLE2))
+    body = []
+    for key, label, scale, fmt in _ROWS:
+        cells = "".join(f'<td class="run run{i}">{_fmt(r.metrics.get(key), scale, fmt)}</td>'
+                        for i, r in enumerate(runs))
+        for j, p in enumerate(PAPER_TABLE2):
+            cls = "paper match" if j in cols else "paper"
+            cells += f'<td class="{cls}">{_fmt(p.get(key), scale, fmt)}</td>'
+        body.append(f"<tr><th>{label}</th>{cells}</tr>")
+    return (
+        '<table class="metrics"><thead><tr><th></th>'
+        f'{head}</tr><tr class="group"><th></th><th colspan="{len(runs)}">flatfloor</th>'
+        f'<th colspan="{len(PAPER_TABLE2)}" class="paper">paper, Table 2 '
+        "(Bredenbeck et al.)</th></tr></thead><tbody>" + "".join(body) + "</tbody></table>"
+    )
+
+
+def _config_yaml(config: dict[str, Any] | None) -> str:
+    import yaml
+
+    if config is None:
+        return "(the log holds no configuration)"
+    return yaml.safe_dump(config, sort_keys=False, allow_unicode=True)
+
+
+def _template(name: str) -> str:
+    return resources.files("flatfloor.analysis").joinpath(name).read_text("utf-8")
+
+
+def _json_for_script(data: Any) -> str:
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    return text.replace("</", "<\\/")
+
+
+def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
+    """``report.html`` for one run, or several overlaid (figures must exist)."""
+    first = runs[0]
+    if title is None:
+        title = " vs ".join(r.label for r in runs) if len(runs) > 1 else (
+            f"{first.scenario or 'run'} — {first.label}")
+    floor = floor_image(first.config)
+    data = {
+        "runs": [_replay_data(r) for r in runs],
+        "floor": None if floor is None else {"image": floor[0], "extent": floor[1],
+                                             "range_mm": floor[2]},
+        "area": list(_config_model(first.config).floor.area),
+    }
+    figures = []
+    for run in runs[:1] if len(runs) == 1 else []:
+        for name, path in run.figures.items():
+            figures.append((name.replace("_", " "), path))
+    if len(runs) > 1:
+        for name, path in first.figures.items():
+            figures.append((name.replace("compare_", "").replace("_", " "), path))
+    fig_html = "".join(
+        f'<figure><img alt="{html.escape(name)}" src="{_png_uri(path)}">'
+        f"<figcaption>{html.escape(name)}</figcaption></figure>" for name, path in figures)
+    info_rows = []
+    for i, run in enumerate(runs):
+        keys = ("scenario", "source", "truth", "seed", "flatfloor", "python", "numpy",
+                "scipy", "casadi", "mcap", "created_utc", "command", "note")
+        cells = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(run.info[k]))}"
+                        "</td></tr>" for k in keys if run.info.get(k))
+        topics = "".join(f"<tr><td><code>{html.escape(t)}</code></td><td>{html.escape(ty)}"
+                         f"</td><td>{n}</td></tr>" for t, (ty, n) in run.topics.items())
+        topics_html = (f'<table class="topics"><tr><th>topic</th><th>ROS 2 type</th>'
+                       f"<th>messages</th></tr>{topics}</table>" if topics else "")
+        info_rows.append(
+            f'<div class="card"><h3 class="run{i}">{html.escape(run.label)}</h3>'
+            f'<table class="info">{cells}</table>{topics_html}'
+            f"<details{' open' if i == 0 else ''}><summary>configuration</summary>"
+            f"<pre>{html.escape(_config_yaml(run.config))}</pre></details></div>")
+    legend = ""
+    if floor is not None:
+        lo, hi = floor[2]
+        legend = (f'<div class="maplegend"><span>{lo:.2f} mm</span><span class="bar" '
+                  f'style="background:{colormap_css()}"></span><span>{hi:.2f} mm</span>'
+                  "<span class=\"sub\">floor height</span></div>")
+    page = _template("report_template.html")
+    subs = {
+        "__TITLE__": html.escape(title),
+        "__SUBTITLE__": html.escape(
+            "  ·  ".join(f"{r.label}: {r.info.get('source', '')}" for r in runs)),
+        "__METRICS__": metrics_table_html(runs),
+        "__FIGURES__": fig_html,
+        "__INFO__": "".join(info_rows),
+        "__MAPLEGEND__": legend,
+        "__CSS__": _template("report.css"),
+        "__JS__": _template("report.js").replace("</", "<\\/"),
+        "__DATA__": _json_for_script(data),
+    }
+    for key, value in subs.items():
+        page = page.replace(key, value)
+    return page
+
+
+def write_report(runs: Sequence[ReportRun], out_dir: str | Path) -> dict[str, Path]:
+    """Write figures (those not made yet), metrics and ``report.html`` into ``out_dir``.
+
+    One run: ``figures/*.png``, ``metrics.json``, ``report.html``. Two or more: the figures
+    overlay the runs (``figures/compare_*.png``); ``metrics.json`` is the first run's and
+    ``metrics_2.json`` … the others'. Every file is written to a temporary name and renamed.
+    Returns name → path of what was written.
+    """
+    from flatfloor.analysis.figures import save_figures
+    from flatfloor.io.outputs import atomic_write, write_json
+
+    out = Path(out_dir)
+    fig_dir = out / "figures"
+    written: dict[str, Path] = {}
+    if len(runs) == 1:
+        run = runs[0]
+        if not run.figures:
+            paths = save_figures(run.result, fig_dir, run.geometry.wheel_speed_limit)
+            run.figures = {p.stem: p for p in paths}
+    else:
+        runs[0].figures = comparison_figures(runs, fig_dir)
+    for name, p in runs[0].figures.items():
+        written[f"figures/{name}.png"] = p
+    for i, run in enumerate(runs):
+        name = "metrics.json" if i == 0 else f"metrics_{i + 1}.json"
+        write_json(out / name, run.metrics)
+        written[name] = out / name
+    page = render_html(runs)
+    atomic_write(out / "report.html", lambda f: f.write(page))
+    written["report.html"] = out / "report.html"
+    return written

@@ -1,0 +1,189 @@
+"""Dispersion expressions, success criteria and each run's draws (no simulation here)."""
+
+import numpy as np
+import pytest
+
+from flatfloor.campaign import Campaign, CampaignError, parse_criterion, parse_dispersion, resolve
+from flatfloor.campaign.dispersion import Choice, Normal, RandInt, Seed, TruncNormal, Uniform
+from flatfloor.cli import main
+
+SHORT = ("scenario.states=6", "scenario.duration=10")
+
+
+@pytest.mark.parametrize(
+    "text, key, index, dist",
+    [
+        ("plant.mass=normal(221.67,5)", "plant.mass", None, Normal(221.67, 5.0)),
+        ("plant.mass = normal( 221.67 , 5 )", "plant.mass", None, Normal(221.67, 5.0)),
+        ("sensors.latency=uniform(0, 0.05)", "sensors.latency", None, Uniform(0.0, 0.05)),
+        ("plant.mass=truncnormal(221.67,5,210,230)", "plant.mass", None,
+         TruncNormal(221.67, 5.0, 210.0, 230.0)),
+        ("scenario.states=randint(6,8)", "scenario.states", None, RandInt(6, 8)),
+        ("floor.map=choice(flat,default,'maps/my map.png')", "floor.map", None,
+         Choice(("flat", "default", "maps/my map.png"))),
+        ("plant.failed_thrusters=choice([],[0],[3, 5])", "plant.failed_thrusters", None,
+         Choice(([], [0], [3, 5]))),
+        ("plant.thruster_force_scale[3]=normal(1,0.1)", "plant.thruster_force_scale", 3,
+         Normal(1.0, 0.1)),
+        ("seed", "seed", None, Seed()),
+        ("seed=seed()", "seed", None, Seed()),
+        ("seed=choice(1, 2)", "seed", None, Choice((1, 2))),
+    ],
+)
+def test_parse(text, key, index, dist):
+    d = parse_dispersion(text)
+    assert (d.key, d.index, d.dist) == (key, index, dist)
+    # the canonical form reads back to the same dispersion
+    again = parse_dispersion(str(d))
+    assert (again.key, again.index, again.dist) == (key, index, dist)
+
+
+BAD = [
+    ("plant.mass=normal(221.67)", "normal takes 2 arguments"),
+    ("plant.mass=normal(1,-2)", "negative"),
+    ("plant.mass=normal(1,x)", "'x' is not a number"),
+    ("plant.mass=normal(1,nan)", "'nan' is not a number"),
+    ("plant.mass=normal(1,1e999)", "not a finite number"),
+    ("plant.mass=normal(1,2", "missing ')'"),
+    ("plant.mass=normal(1,2) + 3", "after ')'"),
+    ("plant.mass=gauss(1,2)", "unknown distribution 'gauss'"),
+    ("plant.mass=__import__('os')", "unknown distribution"),
+    ("plant.mass=uniform(3,1)", "above high"),
+    ("plant.mass=truncnormal(1,1,5,2)", "must be below"),
+    ("plant.mass=choice()", "at least one value"),
+    ("plant.mass", "expected KEY=EXPR"),
+    ("plant.mas=normal(1,2)", "did you mean plant.mass"),
+    ("plnt.mass=normal(1,2)", "unknown config section 'plnt'"),
+    ("mass=normal(1,2)", "is not a config key"),
+    ("plant.mass=seed", "applies to the key seed only"),
+    ("plant.mass=", "expected a distribution"),
+    ("floor.map=choice(flat,'oops)", "unclosed quote"),
+]
+
+
+@pytest.mark.parametrize("text, problem", BAD)
+def test_bad_expression_is_a_one_line_error(text, problem):
+    with pytest.raises(CampaignError) as e:
+        parse_dispersion(text)
+    msg = str(e.value)
+    assert problem in msg and "\n" not in msg
+    assert msg.startswith(f"--disperse {text!r}")
+
+
+@pytest.mark.parametrize("text", ["plant.mass=normal(221.67)", "plant.mass=evil(1)"])
+def test_bad_expression_on_the_command_line_exits_2(tmp_path, capsys, text):
+    status = main(["sweep", "circle", "--runs", "3", "--disperse", text,
+                   "--out", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err.startswith("flatfloor: error: --disperse") and err.count("\n") == 1
+    assert "Traceback" not in err
+    assert not (tmp_path / "c").exists()  # nothing written
+
+
+@pytest.mark.parametrize(
+    "text, problem",
+    [("e_xy<0.05", "did you mean e_xy_m"), ("e_xy_m<<0.05", "not a number"),
+     ("e_xy_m<abc", "not a number"), ("e_xy_m", "expected METRIC OP NUMBER")],
+)
+def test_bad_criterion(text, problem):
+    with pytest.raises(CampaignError, match=problem):
+        parse_criterion(text)
+
+
+def test_criteria():
+    c = parse_criterion("e_xy_m <= 0.05")
+    assert c.passed({"e_xy_m": 0.05}) and not c.passed({"e_xy_m": 0.051})
+    assert not c.passed({"e_xy_m": None}) and not c.passed(None)
+    assert parse_criterion("wheel_saturated_s==0").passed({"wheel_saturated_s": 0.0})
+
+
+def test_draws_depend_on_seed_and_run_only():
+    a = resolve(Campaign.from_text("circle", 10, ["plant.mass=normal(221.67,5)", "seed"],
+                                   seed=3, overrides=SHORT))
+    # more runs, another dispersion before it: the same draws of plant.mass and seed
+    b = resolve(Campaign.from_text("circle", 50, ["sensors.latency=uniform(0,0.1)", "seed",
+                                                  "plant.mass=normal(221.67,5)"],
+                                   seed=3, overrides=SHORT))
+    c = resolve(Campaign.from_text("circle", 10, ["plant.mass=normal(221.67,5)", "seed"],
+                                   seed=4, overrides=SHORT))
+    for i in range(10):
+        sa, sb, sc = a.spec(i), b.spec(i), c.spec(i)
+        assert sa.values["plant.mass"] == sb.values["plant.mass"]
+        assert sa.seed == sb.seed and sa.config.seed == sa.seed
+        assert sa.config.plant.mass == sa.values["plant.mass"]
+        assert sa.config.platform.mass == 221.67  # the controller's model stays
+        assert sa.values["plant.mass"] != sc.values["plant.mass"]
+        assert a.spec(i) == sa  # repeatable
+    seeds = {a.spec(i).seed for i in range(10)}
+    assert len(seeds) == 10
+
+
+def test_no_seed_dispersion_keeps_the_base_seed():
+    r = resolve(Campaign.from_text("circle", 3, ["plant.mass=uniform(200,240)"],
+                                   overrides=[*SHORT, "seed=11"]))
+    assert {r.spec(i).seed for i in range(3)} == {11}
+
+
+def test_list_keys_elementwise_and_by_index():
+    r = resolve(Campaign.from_text(
+        "circle", 200,
+        ["plant.thruster_force_scale=normal(1,0.03)", "plant.thruster_angle_error_deg[2]"
+         "=uniform(-1,1)", "floor.map=choice(flat,default)"],
+        overrides=SHORT,
+    ))
+    assert r.columns == [*(f"plant.thruster_force_scale[{j}]" for j in range(8)),
+                         "plant.thruster_angle_error_deg[2]", "floor.map"]
+    specs = r.validate(range(200))
+    scales = np.array([s.config.plant.thruster_force_scale for s in specs])
+    assert scales.shape == (200, 8)
+    assert abs(scales.mean() - 1) < 0.005 and 0.025 < scales.std() < 0.035
+    # the elements are independent draws
+    assert abs(np.corrcoef(scales[:, 0], scales[:, 1])[0, 1]) < 0.25
+    angles = np.array([s.config.plant.thruster_angle_error_deg for s in specs])
+    assert np.all(angles[:, [0, 1, 3, 4, 5, 6, 7]] == 0) and np.all(np.abs(angles[:, 2]) <= 1)
+    assert {s.values["floor.map"] for s in specs} == {"flat", "default"}
+
+
+def test_truncnormal_stays_within_bounds():
+    rng = np.random.default_rng(0)
+    x = np.array(TruncNormal(0.0, 1.0, 0.5, 3.0).draw(rng, 20000))
+    assert x.min() >= 0.5 and x.max() <= 3.0
+    # mean of N(0,1) truncated to [0.5, 3]: (φ(a) − φ(b)) / (Φ(b) − Φ(a)) = 1.1306
+    assert x.mean() == pytest.approx(1.1306, abs=0.01)
+
+
+def test_draw_violating_the_schema_is_rejected_before_running():
+    r = resolve(Campaign.from_text("circle", 20, ["plant.mass=normal(10,50)"], overrides=SHORT))
+    with pytest.raises(CampaignError) as e:
+        r.validate()
+    msg = str(e.value)
+    assert "plant.mass: Input should be greater than 0" in msg and "run " in msg
+    assert "normal(10.0, 50.0)" in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize(
+    "disperse, problem",
+    [(["plant.mass=normal(1,2)", "plant.mass=uniform(1,2)"], "dispersed twice"),
+     (["plant.thruster_force_scale=normal(1,0.1)", "plant.thruster_force_scale[1]=normal(1,1)"],
+      "both whole and by element"),
+     (["plant.thruster_force_scale[8]=normal(1,0.1)"], "no element 8"),
+     (["plant.mass[0]=normal(1,0.1)"], "no list")],
+)
+def test_inconsistent_dispersions(disperse, problem):
+    with pytest.raises(CampaignError, match=problem):
+        resolve(Campaign.from_text("circle", 2, disperse, overrides=SHORT))
+
+
+def test_fingerprint():
+    def fp(disperse, overrides=SHORT, seed=0, runs=4, success=()):
+        return resolve(Campaign.from_text("circle", runs, disperse, success, seed,
+                                          overrides=overrides)).fingerprint
+
+    base = fp(["plant.mass=normal(221.67,5)", "seed"])
+    # order, spelling, run count and criteria do not matter
+    assert fp(["seed", "plant.mass = normal(221.67, 5.0)"], runs=9, success=["e_xy_m<1"]) == base
+    assert fp(["plant.mass=normal(221.67,6)", "seed"]) != base
+    assert fp(["plant.mass=normal(221.67,5)", "seed"], seed=1) != base
+    assert fp(["plant.mass=normal(221.67,5)", "seed"], overrides=[*SHORT, "sim.dt=0.0005"]) \
+        != base
