@@ -68,7 +68,7 @@ def test_outputs(reference):
     # the worst run comes with a command that repeats it
     worst = s["metrics"]["e_xy_m"]["worst_run"]
     notable = {r["run"]: r for r in s["notable_runs"]}
-    assert notable[worst]["reproduce"].startswith("flatfloor run circle ")
+    assert " flatfloor run circle " in notable[worst]["reproduce"]
     assert not list(out.glob(".*.tmp")) and not list((out / "figures").glob(".*.tmp"))
 
 
@@ -77,11 +77,16 @@ def test_reproduce_command_repeats_the_run(reference, tmp_path):
     s = report.summary
     run = s["metrics"]["e_xy_m"]["worst_run"]
     cmd = shlex.split(next(r["reproduce"] for r in s["notable_runs"] if r["run"] == run))
-    cmd = cmd[1:-2]  # drop 'flatfloor' and --out
-    assert main([*cmd, "--out", str(tmp_path / "again")]) == 0
-    m = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    env = dict(a.split("=", 1) for a in cmd if re.fullmatch(r"[A-Z_]+=\S*", a))
+    cmd = [a for a in cmd if a not in {f"{k}={v}" for k, v in env.items()}]
+    assert cmd[:3] == ["flatfloor", "run", "circle"] and cmd[-2] == "--out"
+    again = tmp_path / "again"
+    subprocess.run([sys.executable, "-m", "flatfloor.cli", *cmd[1:-1], str(again)],
+                   env={**os.environ, **env}, check=True, capture_output=True)
+    m = json.loads((again / "metrics.json").read_text())
     rec = next(r for r in report.table.records if r.index == run)
-    assert m["e_xy_m"] == rec.metrics["e_xy_m"] and m["impulse_Ns"] == rec.metrics["impulse_Ns"]
+    for key in ("e_xy_m", "e_theta_deg", "max_e_xy_m", "impulse_Ns"):
+        assert m[key] == rec.metrics[key], key
 
 
 def test_two_workers_give_the_same_table(reference, tmp_path):

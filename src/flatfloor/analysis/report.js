@@ -162,9 +162,18 @@
         drawFlame(wx(p[0], p[1]), wy(p[0], p[1]), p[2], p[3], th, Math.max(0.16, R * 0.55));
       }
     }
-    ctx.fillStyle = "rgba(255,255,255,0.82)";
+    ctx.fillStyle = "rgba(255,255,255,0.5)";
+    ctx.beginPath(); ctx.arc(X(x), Y(y), R * view.s, 0, 2 * Math.PI); ctx.fill();
+  }
+
+  function drawPlatformTop(r, i, color) {
+    var x = r.x[i], y = r.y[i], th = r.th[i];
+    if (!finite(x) || !finite(y) || !finite(th)) return;
+    var R = r.radius, c = Math.cos(th), s = Math.sin(th);
+    function wx(bx, by) { return x + c * bx - s * by; }
+    function wy(bx, by) { return y + s * bx + c * by; }
     ctx.strokeStyle = color; ctx.lineWidth = 2.2;
-    ctx.beginPath(); ctx.arc(X(x), Y(y), R * view.s, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.beginPath(); ctx.arc(X(x), Y(y), R * view.s, 0, 2 * Math.PI); ctx.stroke();
     // reaction wheel: an arc whose sweep is the speed over the limit
     var wheel = r.wheel[i];
     if (finite(wheel) && r.wheel_limit > 0) {
@@ -196,7 +205,7 @@
   function drawGhost(r, i, color) {
     var x = r.rx[i], y = r.ry[i], th = r.rth[i];
     if (!finite(x) || !finite(y)) return;
-    ctx.strokeStyle = color; ctx.globalAlpha = 0.75; ctx.lineWidth = 1.3; ctx.setLineDash([5, 4]);
+    ctx.strokeStyle = "#1d2530"; ctx.globalAlpha = 0.6; ctx.lineWidth = 1.3; ctx.setLineDash([5, 4]);
     ctx.beginPath(); ctx.arc(X(x), Y(y), r.radius * view.s, 0, 2 * Math.PI); ctx.stroke();
     ctx.setLineDash([]);
     if (finite(th)) {
@@ -224,16 +233,19 @@
     drawFloor();
     var parts = [];
     runs.forEach(function (r, k) {
+      drawPlatform(r, index(r, t), COLORS[k % COLORS.length]);
+    });
+    runs.forEach(function (r, k) {
       var color = COLORS[k % COLORS.length];
       var i = index(r, t);
-      ctx.strokeStyle = color; ctx.globalAlpha = 0.55; ctx.lineWidth = 1.4; ctx.setLineDash([6, 5]);
+      ctx.strokeStyle = color; ctx.globalAlpha = 0.7; ctx.lineWidth = 1.4; ctx.setLineDash([6, 5]);
       polyline(r.rx, r.ry, r.rx.length - 1);
       ctx.setLineDash([]); ctx.globalAlpha = 1;
       if (trailBox.checked) {
         ctx.strokeStyle = color; ctx.lineWidth = 2; polyline(r.x, r.y, i);
       }
       drawGhost(r, i, color);
-      drawPlatform(r, i, color);
+      drawPlatformTop(r, i, color);
       var exy = (finite(r.rx[i]) && finite(r.x[i])) ?
         Math.hypot(r.x[i] - r.rx[i], r.y[i] - r.ry[i]) * 100 : null;
       var n = 0, bits = r.on[i] || 0;

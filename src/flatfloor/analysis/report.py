@@ -41,13 +41,17 @@ if TYPE_CHECKING:
 FIGURE_NAMES = ("ground_track", "coordinates", "velocities", "wheel", "thrusters")
 
 PAPER_TABLE2: tuple[dict[str, Any], ...] = (
-    {"label": "Simulated circle, flat floor", "scenario": "circle", "floor": "flat",
+    {"label": "Simulated circle, flat floor", "group": "simulated circle", "short": "flat floor",
+     "scenario": "circle", "floor": "flat",
      "e_x_m": 0.0238, "e_y_m": 0.0224, "e_xy_m": 0.0327, "e_theta_deg": 4.52},
-    {"label": "Simulated circle, with the floor map", "scenario": "circle", "floor": "map",
+    {"label": "Simulated circle, with the floor map", "group": "simulated circle",
+     "short": "with floor map", "scenario": "circle", "floor": "map",
      "e_x_m": 0.0566, "e_y_m": 0.0506, "e_xy_m": 0.0759, "e_theta_deg": 4.36},
-    {"label": "Hardware, straight line", "scenario": "line", "floor": "hardware",
+    {"label": "Hardware, straight line", "group": "hardware", "short": "straight line",
+     "scenario": "line", "floor": "hardware",
      "e_x_m": 0.256, "e_y_m": 0.200, "e_xy_m": 0.325, "e_theta_deg": 23.8},
-    {"label": "Hardware, semicircle", "scenario": "semicircle", "floor": "hardware",
+    {"label": "Hardware, semicircle", "group": "hardware", "short": "semicircle",
+     "scenario": "semicircle", "floor": "hardware",
      "e_x_m": 0.317, "e_y_m": 0.311, "e_xy_m": 0.444, "e_theta_deg": 51.2},
 )
 """The paper's Table 2 (Bredenbeck et al.): mean tracking errors."""
@@ -476,11 +480,11 @@ def floor_image(config: dict[str, Any] | None, px_per_m: float = 60.0
     return uri, [-ax / 2, ax / 2, -ay / 2, ay / 2], [lo, hi]
 
 
-_CMAP_STOPS = np.array([  # low → high: deep blue-grey, teal, sand, warm white
-    [0.00, 46, 72, 110],
-    [0.35, 64, 132, 150],
-    [0.65, 196, 186, 146],
-    [1.00, 250, 240, 222],
+_CMAP_STOPS = np.array([  # low → high: grey-green, sage, sand, warm white
+    [0.00, 96, 116, 104],
+    [0.35, 140, 158, 136],
+    [0.70, 206, 196, 160],
+    [1.00, 249, 243, 228],
 ])
 
 
@@ -559,13 +563,24 @@ def _fmt(v: Any, scale: float, fmt: str) -> str:
 
 
 def metrics_table_html(runs: Sequence[ReportRun]) -> str:
-    """The metrics of the runs with the paper's Table 2 beside them."""
+    """The metrics of the runs with the paper's Table 2 beside them (the comparable paper
+    column highlighted)."""
     cols = [paper_column(r.scenario, r.floor_map) for r in runs]
-    head = "".join(f'<th class="run run{i}">{html.escape(r.label)}<br><span class="sub">'
-                   f'{html.escape(r.scenario or "run")}, floor {html.escape(r.floor_map)}'
-                   f"</span></th>" for i, r in enumerate(runs))
+    groups: list[tuple[str, int]] = []
+    for p in PAPER_TABLE2:
+        if groups and groups[-1][0] == p["group"]:
+            groups[-1] = (p["group"], groups[-1][1] + 1)
+        else:
+            groups.append((p["group"], 1))
+    top = (f'<tr class="group"><th></th><th colspan="{len(runs)}">flatfloor</th>'
+           + "".join(f'<th colspan="{n}" class="paper">paper · {html.escape(g)}</th>'
+                     for g, n in groups) + "</tr>")
+    head = "".join(
+        f'<th class="run run{i}">{html.escape(r.label)}<br><span class="sub">'
+        f'{html.escape(r.scenario or "run")} · {html.escape(r.floor_map)}</span></th>'
+        for i, r in enumerate(runs))
     head += "".join(
-        f'<th class="paper{" match" if j in cols else ""}">{html.escape(p["label"])}</th>'
+        f'<th class="paper{" match" if j in cols else ""}">{html.escape(p["short"])}</th>'
         for j, p in enumerate(PAPER_TABLE2))
     body = []
     for key, label, scale, fmt in _ROWS:
@@ -573,14 +588,11 @@ def metrics_table_html(runs: Sequence[ReportRun]) -> str:
                         for i, r in enumerate(runs))
         for j, p in enumerate(PAPER_TABLE2):
             cls = "paper match" if j in cols else "paper"
-            cells += f'<td class="{cls}">{_fmt(p.get(key), scale, fmt)}</td>'
+            cells += f'<td class="{cls}">{_fmt(p.get(key), scale, "{:#.3g}")}</td>'
         body.append(f"<tr><th>{label}</th>{cells}</tr>")
-    return (
-        '<table class="metrics"><thead><tr><th></th>'
-        f'{head}</tr><tr class="group"><th></th><th colspan="{len(runs)}">flatfloor</th>'
-        f'<th colspan="{len(PAPER_TABLE2)}" class="paper">paper, Table 2 '
-        "(Bredenbeck et al.)</th></tr></thead><tbody>" + "".join(body) + "</tbody></table>"
-    )
+    return ('<div class="tablewrap"><table class="metrics"><thead>' + top
+            + f"<tr><th></th>{head}</tr></thead><tbody>" + "".join(body)
+            + "</tbody></table></div>")
 
 
 def _config_yaml(config: dict[str, Any] | None) -> str:

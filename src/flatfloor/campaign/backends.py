@@ -9,6 +9,7 @@ cancels what is queued and stops the workers.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 from collections.abc import Iterable, Iterator
@@ -21,7 +22,7 @@ from flatfloor.campaign.errors import CampaignError
 from flatfloor.campaign.journal import RunRecord
 from flatfloor.campaign.worker import execute_run, init_worker
 
-__all__ = ["Backend", "DaskBackend", "LocalBackend", "default_workers"]
+__all__ = ["Backend", "DaskBackend", "LocalBackend", "WORKER_ENVIRONMENT", "default_workers"]
 
 
 def default_workers() -> int:
@@ -40,9 +41,31 @@ class Backend(Protocol):
     def execute(self, specs: Iterable[RunSpec]) -> Iterator[RunRecord]: ...
 
 
+WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+"""Set for local worker processes, as a Dask nanny does for its workers by default: one run
+per core, with single-threaded BLAS. Besides avoiding oversubscription, this keeps results
+bit-identical across machines and backends: OpenBLAS's matrix products round differently with
+different thread counts (the floor map's spline coefficients do)."""
+
+
+@contextlib.contextmanager
+def _environment(values: dict[str, str]) -> Iterator[None]:
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 class LocalBackend:
     """Worker processes on this machine (``spawn``: each starts clean, none inherits the
-    coordinator's state). Each process loads each floor map once and keeps it.
+    coordinator's state; environment :data:`WORKER_ENVIRONMENT`). Each process loads each
+    floor map once and keeps it.
 
     Parameters
     ----------
@@ -73,7 +96,8 @@ class LocalBackend:
                 pending[pool.submit(execute_run, spec)] = spec
 
         try:
-            fill()
+            with _environment(WORKER_ENVIRONMENT):  # the workers start within fill()
+                fill()
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(done, key=lambda f: pending[f].index):
@@ -87,7 +111,8 @@ class LocalBackend:
                             "to resume"
                         ) from None
                     yield rec
-                fill()
+                with _environment(WORKER_ENVIRONMENT):
+                    fill()
             finished = True
         finally:
             if finished:

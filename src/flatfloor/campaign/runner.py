@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flatfloor.campaign.backends import Backend, LocalBackend
+from flatfloor.campaign.backends import WORKER_ENVIRONMENT, Backend, LocalBackend
 from flatfloor.campaign.definition import Campaign, ResolvedCampaign, resolve
 from flatfloor.campaign.files import atomic_write_text
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
@@ -66,7 +66,8 @@ def _yaml_value(v: Any) -> str:
 
 
 def reproduce_command(resolved: ResolvedCampaign, index: int) -> str:
-    """A ``flatfloor run`` command that repeats run ``index`` on its own."""
+    """A ``flatfloor run`` command that repeats run ``index`` on its own, bit for bit (with
+    the workers' single-threaded BLAS: :data:`~flatfloor.campaign.backends.WORKER_ENVIRONMENT`)."""
     c = resolved.campaign
     spec = resolved.spec(index)
     data = config_to_dict(spec.config)
@@ -81,7 +82,8 @@ def reproduce_command(resolved: ResolvedCampaign, index: int) -> str:
         section, name = key.split(".")
         args += ["--set", f"{key}={_yaml_value(data[section][name])}"]
     args += ["--seed", str(spec.seed), "--out", f"out/run-{index}"]
-    return shlex.join(args)
+    env = [f"{k}={v}" for k, v in sorted(WORKER_ENVIRONMENT.items())]
+    return shlex.join([*env, *args])
 
 
 def _notable(resolved: ResolvedCampaign, table: CampaignTable,

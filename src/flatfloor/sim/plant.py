@@ -124,6 +124,10 @@ class Plant(Node):
         self.left_floor = False
         self._next_fault = 0
         self._wheel_saturated = False
+        for i in np.flatnonzero(self.valves.failed):
+            self._log(t_ns, f"thruster {i} failed (from the start)")
+        for i in np.flatnonzero(self.valves.stuck_open):
+            self._log(t_ns, f"thruster {i} stuck open (from the start)")
         return {"state": PlatformState(t_ns, self.x.copy())}
 
     def _log(self, t_ns: int, what: str) -> None:
