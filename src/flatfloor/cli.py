@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     from flatfloor.commands.run import add_run_output_options
 
     add_run_output_options(run)
+    from flatfloor.commands.node import add_node_parser, add_runtime_options
+
+    add_runtime_options(run)
     _common(run)
 
     plan = sub.add_parser("plan", help="plan an optimal trajectory between two states")
@@ -61,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     from flatfloor.commands.sweep import add_sweep_parser
 
     add_sweep_parser(sub, SCENARIOS, _common)
+    add_node_parser(sub, _common)
     return parser
 
 
@@ -87,6 +91,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from flatfloor.commands.sweep import run_sweep
 
             return run_sweep(args)
+        if args.command == "node":
+            from flatfloor.commands.node import run_node
+
+            return run_node(args)
     except FlatfloorError as e:
         if args.debug:
             raise

@@ -253,12 +253,14 @@ class TrackingSetup:
         return min(self.duration_s, self.mission.planned_duration)
 
 
-def tracking_setup(name: str, cfg: Config) -> TrackingSetup:
-    """Check the run's roles (a one-line :class:`~flatfloor.errors.ConfigError` if one does
-    not fit) and gather what its nodes are built from."""
+def tracking_setup(name: str, cfg: Config, check_roles: bool = True) -> TrackingSetup:
+    """Gather what the nodes of a tracking run are built from. With ``check_roles`` the
+    implementation of every role is resolved and checked now (a one-line
+    :class:`~flatfloor.errors.ConfigError` if one does not fit); otherwise each when its node
+    is built (a process of the Zenoh runtime imports only its own)."""
     from flatfloor.runtime.plugins import resolve_roles
 
-    roles = resolve_roles(cfg)
+    roles = resolve_roles(cfg, check=check_roles)
     period = period_from_rate(cfg.controller.rate)
     return TrackingSetup(
         name=name,
@@ -421,6 +423,10 @@ def run_scenario(
     from flatfloor.sim.floor import load_floor
 
     check_start_on_floor(cfg)
+    if cfg.sim.runtime.type == "zenoh":  # one process per node (the simulator loads the floor)
+        from flatfloor.runtime.process import run_zenoh
+
+        return run_zenoh(name, cfg, on_tick=on_tick)
     floor = load_floor(cfg.floor) if floor is None else floor
     if name == "coast":
         return run_coast(cfg, floor, on_tick)

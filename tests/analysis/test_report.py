@@ -296,9 +296,11 @@ class Chromium:
         os.close(self._r)
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium is not installed "
-                    "(make test installs it)")
 def test_report_renders_in_chromium_and_the_replay_plays(circle_run, tmp_path):
+    if not Path(CHROMIUM).exists():
+        if os.environ.get("CI"):
+            pytest.fail("chromium is missing in CI: `make test` installs Debian's chromium")
+        pytest.skip("chromium is not installed (make test installs it)")
     browser = Chromium(tmp_path / "profile")
     try:
         browser.open_page((circle_run / "report.html").as_uri(), 1400, 1000)

@@ -134,7 +134,8 @@ def test_list_keys_elementwise_and_by_index():
     ))
     assert r.columns == [*(f"plant.thruster_force_scale[{j}]" for j in range(8)),
                          "plant.thruster_angle_error_deg[2]", "floor.map"]
-    specs = r.validate(range(200))
+    r.validate(range(200))
+    specs = [r.spec(i) for i in range(200)]
     scales = np.array([s.config.plant.thruster_force_scale for s in specs])
     assert scales.shape == (200, 8)
     assert abs(scales.mean() - 1) < 0.005 and 0.025 < scales.std() < 0.035
@@ -151,6 +152,14 @@ def test_truncnormal_stays_within_bounds():
     assert x.min() >= 0.5 and x.max() <= 3.0
     # mean of N(0,1) truncated to [0.5, 3]: (φ(a) − φ(b)) / (Φ(b) − Φ(a)) = 1.1306
     assert x.mean() == pytest.approx(1.1306, abs=0.01)
+
+
+def test_floor_map_is_loaded_once_per_process():
+    from flatfloor.campaign.worker import floor_for
+    from flatfloor.io.config import FloorConfig
+
+    assert floor_for(FloorConfig(map="default")) is floor_for(FloorConfig(map="default"))
+    assert floor_for(FloorConfig(map="flat")) is not floor_for(FloorConfig(map="default"))
 
 
 def test_draw_violating_the_schema_is_rejected_before_running():

@@ -270,7 +270,7 @@ def test_rejects_bad_inputs():
     traj = rest_trajectory()
     with pytest.raises(ValueError, match="period"):
         tvlqr(traj, P, ControllerConfig(), 0.0)
-    other = Trajectory.from_knots([0, 1], np.zeros((2, 7)), np.zeros((2, 3)), _small_platform())
+    other = Trajectory.from_knots([0, 1], np.zeros((2, 7)), np.zeros((2, 4)), _small_platform())
     with pytest.raises(ValueError, match="inputs"):
         tvlqr(other, P, ControllerConfig(), H)
 
@@ -285,7 +285,8 @@ def _small_platform():
     cfg = load_config(
         overrides=[
             "platform.thrusters=[{position: [0.3, 0], direction: [0, 1]}, "
-            "{position: [-0.3, 0], direction: [0, -1]}]",
+            "{position: [-0.3, 0], direction: [0.87, -0.5]}, "
+            "{position: [0, 0.3], direction: [-0.87, -0.5]}]",
         ]
     )
     return Platform.from_config(cfg.platform)

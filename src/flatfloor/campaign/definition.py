@@ -250,21 +250,19 @@ class ResolvedCampaign:
             ) from None
         return RunSpec(i, c.scenario, int(seed), values, cfg, f"flatfloor-{self.fingerprint}-{i}")
 
-    def validate(self, indices: Sequence[int] | None = None) -> list[RunSpec]:
-        """Every run's spec (default all N), and each distinct floor loaded once: a bad draw
-        or an unreadable height map is reported before anything runs."""
-        from flatfloor.sim.floor import load_floor
+    def validate(self, indices: Sequence[int] | None = None) -> None:
+        """Check every run's draws (default all N) against the config schema, and load each
+        distinct floor once: a bad draw or an unreadable height map is reported before
+        anything runs. (The specs are not kept: :meth:`spec` makes one again in 0.2 ms.)"""
+        from flatfloor.campaign.worker import floor_for
 
-        idx = range(self.campaign.runs) if indices is None else indices
-        specs = [self.spec(i) for i in idx]
         seen: set[tuple[Any, ...]] = set()
-        for s in specs:
-            f = s.config.floor
+        for i in range(self.campaign.runs) if indices is None else indices:
+            f = self.spec(i).config.floor
             key = (f.map, f.size, f.height_range)
             if key not in seen:
                 seen.add(key)
-                load_floor(f)
-        return specs
+                floor_for(f)
 
     def header(self) -> dict[str, Any]:
         """The journal's first line: the fingerprint and what it is made of."""

@@ -20,13 +20,13 @@ import contextlib
 import json
 import shlex
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from flatfloor.campaign.backends import WORKER_ENVIRONMENT, Backend, LocalBackend
-from flatfloor.campaign.definition import Campaign, ResolvedCampaign, resolve
+from flatfloor.campaign.definition import Campaign, ResolvedCampaign, RunSpec, resolve
 from flatfloor.campaign.files import atomic_write_text
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
 from flatfloor.campaign.stats import CampaignTable, summarize
@@ -177,7 +177,7 @@ def run_campaign(
     """
     say = log or (lambda _msg: None)
     resolved = resolve(campaign)
-    specs = resolved.validate()
+    resolved.validate()
     out = prepare_out_dir(out)
     backend = backend or LocalBackend()
     t0 = time.perf_counter()
@@ -187,7 +187,7 @@ def run_campaign(
             _remove_summaries(out)
         done = {i for i, r in journal.records.items()
                 if i < campaign.runs and (r.ok or not retry_failed)}
-        todo = [s for s in specs if s.index not in done]
+        todo = [i for i in range(campaign.runs) if i not in done]
         report = CampaignReport(out, resolved, CampaignTable([], [], []),
                                 from_journal=len(done))
         if done:
@@ -195,7 +195,9 @@ def run_campaign(
         if todo:
             say(f"running {len(todo)} run{'s' if len(todo) > 1 else ''} of "
                 f"{campaign.scenario} on {backend.description}")
-            _execute(backend, todo, journal, report, campaign, done, progress, stop_after)
+            specs = (resolved.spec(i) for i in todo)  # made as the backend takes them
+            _execute(backend, specs, len(todo), journal, report, campaign, done, progress,
+                     stop_after)
         table = CampaignTable.build(journal.records, resolved.columns, campaign.criteria,
                                     campaign.runs)
     report.table = table
@@ -209,7 +211,8 @@ def run_campaign(
         from flatfloor.campaign.plots import save_campaign_figures
 
         report.figures = save_campaign_figures(table, campaign.criteria, out / "figures")
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    text = json.dumps(summary, indent=2, allow_nan=False, ensure_ascii=False)
+    atomic_write_text(out / "summary.json", text + "\n")
     from flatfloor.campaign.report import render_summary_html
 
     page = render_summary_html(summary, report.figures)
@@ -217,14 +220,14 @@ def run_campaign(
     return report
 
 
-def _execute(backend: Backend, todo: Sequence[Any], journal: Journal, report: CampaignReport,
-             campaign: Campaign, done: set[int], progress: bool,
+def _execute(backend: Backend, specs: Iterator[RunSpec], n_todo: int, journal: Journal,
+             report: CampaignReport, campaign: Campaign, done: set[int], progress: bool,
              stop_after: int | None) -> None:
     failed = sum(1 for i in done if not journal.records[i].ok)
     bar = _progress(campaign.runs, len(done), failed, f"sweep {campaign.scenario}") \
         if progress else None
     ctx = bar[0] if bar is not None else contextlib.nullcontext()
-    with ctx, contextlib.closing(backend.execute(todo)) as results:
+    with ctx, contextlib.closing(backend.execute(specs)) as results:
         for rec in results:
             journal.append(rec)
             report.computed.append(rec.index)
@@ -232,7 +235,7 @@ def _execute(backend: Backend, todo: Sequence[Any], journal: Journal, report: Ca
             if bar is not None:
                 bar[0].update(bar[1], advance=1, failed=failed)
             if stop_after is not None and len(report.computed) >= stop_after \
-                    and len(report.computed) < len(todo):
+                    and len(report.computed) < n_todo:
                 report.interrupted = True
                 break
 

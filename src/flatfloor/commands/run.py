@@ -118,6 +118,7 @@ def run_run(args: argparse.Namespace) -> int:
     from flatfloor.io.mcap_log import McapLog, TopicLogger, start_metadata
     from flatfloor.io.outputs import prepare_out_dir, write_json, write_timeseries
     from flatfloor.runtime.node import period_from_rate
+    from flatfloor.runtime.process import NodeFailure
     from flatfloor.scenarios import check_start_on_floor, run_scenario, scenario_duration
     from flatfloor.sim.floor import load_floor
 
@@ -126,8 +127,15 @@ def run_run(args: argparse.Namespace) -> int:
         overrides.append(f"floor.map={args.floor}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
+    from flatfloor.commands.node import runtime_overrides
+
+    overrides += runtime_overrides(args)
     cfg = load_config(args.config or [], overrides)
     check_start_on_floor(cfg)
+    if args.scenario != "coast":  # the roles' implementations, before anything is written
+        from flatfloor.runtime.plugins import resolve_roles
+
+        resolve_roles(cfg)
     floor = load_floor(cfg.floor)
     quiet = bool(getattr(args, "quiet", False))
     live = None
@@ -135,6 +143,7 @@ def run_run(args: argparse.Namespace) -> int:
         from flatfloor.runtime.live import LiveView
 
         live = LiveView(port=args.live_port, speed=args.live_speed)
+        live.advertise_all()
         print(f"live view: {live.url} (Foxglove: Open connection → Foxglove WebSocket; "
               "layout configs/foxglove_layout.json)", file=sys.stderr)
     out = prepare_out_dir(args.out)
@@ -165,6 +174,14 @@ def run_run(args: argparse.Namespace) -> int:
             "plan_time_s": repr(m["plan_time_s"]),
             "sample_period_s": repr(period_from_rate(cfg.controller.rate) / 1e9),
         })
+    except NodeFailure as e:  # a node of a multi-process run was lost: keep what ran
+        log.add_metadata("flatfloor.run", {"status": f"stopped ({e})"})
+        log.close()
+        if e.outcome is not None:
+            write_timeseries(out / "timeseries.csv", e.outcome.result)
+            write_json(out / "metrics.json", e.outcome.metrics)
+            write_json(out / "events.json", e.outcome.result.meta.get("events", []))
+        raise NodeFailure(f"{e}; what ran is in {out}", e.outcome, e.exit_status) from None
     except FlatfloorError:
         log.close()
         partial.unlink(missing_ok=True)  # a bad input leaves nothing half-written

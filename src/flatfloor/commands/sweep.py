@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from flatfloor.campaign import CampaignReport
 
 SWEEP_HELP = """\
 Run SCENARIO N times with dispersed parameters, on local processes or a Dask cluster.
@@ -19,8 +24,11 @@ not recomputed); a folder holding another campaign is refused unless --fresh.
 """
 
 
-def add_sweep_parser(sub: argparse._SubParsersAction, scenarios: tuple[str, ...],
-                     common: object) -> argparse.ArgumentParser:
+def add_sweep_parser(
+    sub: argparse._SubParsersAction[Any],
+    scenarios: tuple[str, ...],
+    common: Callable[[argparse.ArgumentParser], None],
+) -> argparse.ArgumentParser:
     """Add the ``sweep`` subcommand to the CLI's subparsers (``common`` adds --config,
     --set and --debug)."""
     p = sub.add_parser(
@@ -49,12 +57,13 @@ def add_sweep_parser(sub: argparse._SubParsersAction, scenarios: tuple[str, ...]
                    help="when resuming, run again the runs that ended in an error")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    common(p)  # type: ignore[operator]
+    common(p)
     return p
 
 
-def _summary_line(report: object) -> str:
-    s = report.summary  # type: ignore[attr-defined]
+def _summary_line(report: CampaignReport) -> str:
+    s = report.summary
+    assert s is not None
     e = s["metrics"]["e_xy_m"]
     parts = [f"{s['finished']} runs ({s['errors']} errors)"]
     if s["success_rate"] is not None:

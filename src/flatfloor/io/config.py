@@ -25,6 +25,7 @@ from pydantic import (
     Field,
     ValidationError,
     field_validator,
+    model_validator,
 )
 
 from flatfloor.errors import ConfigError
@@ -324,6 +325,12 @@ class RuntimeConfig(Section):
     startup_timeout: Positive = Field(
         120.0, description="zenoh: how long the node processes may take to come up [s]"
     )
+
+    @model_validator(mode="after")
+    def _realtime_needs_processes(self) -> RuntimeConfig:
+        if self.realtime and self.type != "zenoh":
+            raise ValueError("realtime needs type: zenoh (--runtime zenoh)")
+        return self
 
 
 class SimConfig(Section):

@@ -326,17 +326,26 @@ places hold (vx, vy, wz) in the twist's (vx, vy, vz, wx, wy, wz)."""
 
 def _estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], list[float]]:
     """Odometry's 6 × 6 pose and twist covariances from the 7 × 7 state covariance (row-major
-    list): the (x, y, θ) block, and the (ẋ, ẏ, θ̇) block rotated into the body frame."""
+    list): the (x, y, θ) block, and the (ẋ, ẏ, θ̇) block rotated into the body frame,
+    R P Rᵀ with R = [[c, s, 0], [−s, c, 0], [0, 0, 1]] (written out: this runs every tick)."""
     pose = [0.0] * 36
-    twist = [0.0] * 36
+    for slot, k in zip(_POSE_SLOTS, (0, 1, 2, 7, 8, 9, 14, 15, 16), strict=True):
+        pose[slot] = p[k]
     c, s = math.cos(theta), math.sin(theta)
-    r = ((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))  # world → body for (vx, vy, ω)
-    v = [p[7 * (3 + i) + 3: 7 * (3 + i) + 6] for i in range(3)]
-    rv = [[sum(r[i][k] * v[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-    for n, slot in enumerate(_POSE_SLOTS):
-        i, j = divmod(n, 3)
-        pose[slot] = p[7 * i + j]
-        twist[slot] = rv[i][0] * r[j][0] + rv[i][1] * r[j][1] + rv[i][2] * r[j][2]
+    xx, xy, xw = p[24], p[25], p[26]
+    yx, yy, yw = p[31], p[32], p[33]
+    wx, wy, ww = p[38], p[39], p[40]
+    cc, ss, cs = c * c, s * s, c * s
+    twist = [0.0] * 36
+    twist[0] = cc * xx + cs * (xy + yx) + ss * yy
+    twist[1] = -cs * xx + cc * xy - ss * yx + cs * yy
+    twist[5] = c * xw + s * yw
+    twist[6] = -cs * xx - ss * xy + cc * yx + cs * yy
+    twist[7] = ss * xx - cs * (xy + yx) + cc * yy
+    twist[11] = -s * xw + c * yw
+    twist[30] = c * wx + s * wy
+    twist[31] = -s * wx + c * wy
+    twist[35] = ww
     return pose, twist
 
 
@@ -425,8 +434,8 @@ class _Writer:
         self.buf.extend(b"\x00" * (-(len(self.buf) - 4) % size))
 
     def pack(self, code: str, *values: Any) -> None:
-        self._align(struct.calcsize("<" + code[-1]))
-        self.buf.extend(struct.pack("<" + code, *values))
+        self._align(_struct("<" + code[-1]).size)
+        self.buf.extend(_struct("<" + code).pack(*values))
 
     def string(self, s: str) -> None:
         b = s.encode()

@@ -80,17 +80,31 @@ class LiveView:
     def url(self) -> str:
         return f"ws://{LOOPBACK}:{self.port}"
 
+    def advertise(self, topic: str, type_name: str) -> None:
+        """Offer a topic to clients before its first message (idempotent)."""
+        if topic not in self._channels:
+            fg = self._foxglove
+            schema = fg.Schema(name=type_name, encoding=rt.SCHEMA_ENCODING,
+                               data=rt.schema_text(type_name).encode())
+            self._channels[topic] = fg.Channel(
+                topic, schema=schema, message_encoding=rt.MESSAGE_ENCODING,
+                context=self.context)
+
+    def advertise_all(self) -> None:
+        """Offer every topic a run logs (:data:`~flatfloor.io.ros_types.TOPICS`, ``/tf``
+        and ``/planner/path``), so that a client sees them all from the start."""
+        for topic, msg_type in rt.TOPICS.items():
+            self.advertise(topic, rt.ros_type(msg_type))
+        self.advertise("/tf", "tf2_msgs/TFMessage")
+        self.advertise("/planner/path", "nav_msgs/Path")
+
     def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int,
               publish_time_ns: int) -> None:
         """Send one encoded message to the connected clients (a channel per topic)."""
         ch = self._channels.get(topic)
         if ch is None:
-            fg = self._foxglove
-            schema = fg.Schema(name=type_name, encoding=rt.SCHEMA_ENCODING,
-                               data=rt.schema_text(type_name).encode())
-            ch = fg.Channel(topic, schema=schema, message_encoding=rt.MESSAGE_ENCODING,
-                            context=self.context)
-            self._channels[topic] = ch
+            self.advertise(topic, type_name)
+            ch = self._channels[topic]
         ch.log(data, log_time=log_time_ns)
 
     def pace(self, t_ns: int) -> None:

@@ -366,13 +366,40 @@ def _build(role_name: str, cls: type, *args: Any) -> Any:
 # ----------------------------------------------------------------------------- a run's roles
 
 
-@dataclass(frozen=True)
 class RoleClasses:
-    """The implementation of each role for one run (see :func:`resolve_roles`)."""
+    """The implementation of each role for one run, resolved from the config when first
+    needed (:func:`resolve_roles` resolves them all at once, to check a config up front).
 
-    controller: type
-    observer: type
-    modulator: type
+    Parameters
+    ----------
+    cfg : the run's configuration (``controller.type``, ``observer.type``, ``modulator.type``)
+    """
+
+    def __init__(self, cfg: Config) -> None:
+        self._types = {
+            "controller": cfg.controller.type,
+            "observer": cfg.observer.type,
+            "modulator": cfg.modulator.type,
+        }
+        self._classes: dict[str, type] = {}
+
+    def cls(self, role: str) -> type:
+        """The class that plays ``role`` (resolved and checked on first use)."""
+        if role not in self._classes:
+            self._classes[role] = resolve(role, self._types[role])
+        return self._classes[role]
+
+    @property
+    def controller(self) -> type:
+        return self.cls("controller")
+
+    @property
+    def observer(self) -> type:
+        return self.cls("observer")
+
+    @property
+    def modulator(self) -> type:
+        return self.cls("modulator")
 
     def make_controller(
         self, trajectory: Trajectory, platform: Platform, cfg: ControllerConfig, period_s: float
@@ -397,10 +424,12 @@ class RoleClasses:
         return _build("modulator", self.modulator, forces, period_s, cfg)  # type: ignore[no-any-return]
 
 
-def resolve_roles(cfg: Config) -> RoleClasses:
-    """Resolve and check ``controller.type``, ``observer.type`` and ``modulator.type``."""
-    return RoleClasses(
-        controller=resolve("controller", cfg.controller.type),
-        observer=resolve("observer", cfg.observer.type),
-        modulator=resolve("modulator", cfg.modulator.type),
-    )
+def resolve_roles(cfg: Config, check: bool = True) -> RoleClasses:
+    """The run's role implementations; with ``check``, resolve and check
+    ``controller.type``, ``observer.type`` and ``modulator.type`` now (a one-line
+    :class:`ConfigError` if one does not fit), else each when first used."""
+    roles = RoleClasses(cfg)
+    if check:
+        for role in ROLES:
+            roles.cls(role)
+    return roles

@@ -258,6 +258,8 @@ class TopicReader:
         self.n_thrusters = n_thrusters
         self.offset = stamp_offset_ns
         self.latest: Message | None = None
+        self.latest_payload: bytes | None = None
+        """The CDR bytes of :attr:`latest`."""
         self.seq = 0
         """Highest sequence number seen (valid or rejected)."""
         self.stats = TopicStats()
@@ -287,8 +289,9 @@ class TopicReader:
             self.seq = max(self.seq, seq)
         else:
             self.seq += 1
+        payload = bytes(sample.payload.to_bytes())
         try:
-            msg = decode_message(self.type, bytes(sample.payload.to_bytes()))
+            msg = decode_message(self.type, payload)
         except Exception as e:  # any bad bytes: counted, never fatal
             self._reject(f"cannot decode: {e}")
             return
@@ -299,6 +302,7 @@ class TopicReader:
         if self.offset:
             msg = replace(msg, stamp_ns=msg.stamp_ns - self.offset)  # type: ignore[type-var]
         self.latest = msg
+        self.latest_payload = payload
 
     def wait_for(self, seq: int, timeout_s: float) -> bool:
         """Poll until the message numbered ``seq`` (or a later one) has arrived; False after
@@ -336,6 +340,7 @@ class TopicWriter:
         stamp_offset_ns: int = 0,
     ) -> None:
         import zenoh
+
         from flatfloor.io.ros_types import encoder_for
 
         self.topic = topic
@@ -343,6 +348,8 @@ class TopicWriter:
         self.type = msg_type
         self.offset = stamp_offset_ns
         self.seq = 0
+        self.last_payload: bytes | None = None
+        """The CDR bytes last published."""
         self._encode = encoder_for(msg_type)
         self._pub = session.declare_publisher(
             self.key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
@@ -353,11 +360,51 @@ class TopicWriter:
         if self.offset:
             msg = replace(msg, stamp_ns=msg.stamp_ns + self.offset)  # type: ignore[type-var]
         self.seq += 1
-        self._pub.put(self._encode(msg), attachment=_ATTACHMENT.pack(ATTACHMENT_MAGIC, self.seq))
+        self.last_payload = self._encode(msg)
+        self._pub.put(self.last_payload, attachment=_ATTACHMENT.pack(ATTACHMENT_MAGIC, self.seq))
         return self.seq
 
     def close(self) -> None:
         self._pub.undeclare()
+
+
+# ----------------------------------------------------------------------------- tick records
+
+_RECORD_HEAD = struct.Struct("<qq3dH")
+_LEN16 = struct.Struct("<H")
+_LEN32 = struct.Struct("<I")
+
+
+def pack_tick_record(
+    t_ns: int, clock_ns: int, stats: tuple[float, float, float], topics: Mapping[str, bytes]
+) -> bytes:
+    """One tick of a run for an observer elsewhere (the supervisor's log): the tick's time,
+    the executor's clock after it, the plant's statistics and the CDR bytes of every topic
+    whose message changed."""
+    parts = [_RECORD_HEAD.pack(t_ns, clock_ns, *stats, len(topics))]
+    for topic, data in topics.items():
+        name = topic.encode()
+        parts += [_LEN16.pack(len(name)), name, _LEN32.pack(len(data)), data]
+    return b"".join(parts)
+
+
+def unpack_tick_record(
+    data: bytes,
+) -> tuple[int, int, tuple[float, float, float], dict[str, bytes]]:
+    """The inverse of :func:`pack_tick_record`."""
+    t_ns, clock_ns, a, b, c, n = _RECORD_HEAD.unpack_from(data, 0)
+    pos = _RECORD_HEAD.size
+    topics: dict[str, bytes] = {}
+    for _ in range(n):
+        (k,) = _LEN16.unpack_from(data, pos)
+        pos += _LEN16.size
+        name = data[pos : pos + k].decode()
+        pos += k
+        (m,) = _LEN32.unpack_from(data, pos)
+        pos += _LEN32.size
+        topics[name] = data[pos : pos + m]
+        pos += m
+    return t_ns, clock_ns, (a, b, c), topics
 
 
 # ----------------------------------------------------------------------------- node hosting

@@ -1,0 +1,153 @@
+"""``flatfloor node ROLE``: run one node of the tracker on its own, over Zenoh.
+
+Against external topics (the real platform's motion capture and thruster driver, or a ROS 2
+system through ``zenoh-bridge-ros2dds``) the node runs on the wall clock at its rate: each
+period it steps with the latest message of each input topic and publishes its outputs
+(stamps: wall-clock epoch, node time 0 at ``--start-time``). With ``--lockstep`` it is one
+process of ``flatfloor run --runtime zenoh`` and steps when the simulator says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from flatfloor.errors import ConfigError
+from flatfloor.io.config import load_config
+
+ROLES = ("simulator", "planner", "observer", "controller", "modulator")
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+TRACKING = ("circle", "line", "semicircle")
+
+
+def add_runtime_options(p: argparse.ArgumentParser) -> None:
+    """``flatfloor run``'s ``--runtime`` and ``--realtime``."""
+    p.add_argument("--runtime", choices=("inproc", "zenoh"),
+                   help="inproc: one process, lock-step (default); zenoh: one process per "
+                   "node over Zenoh on 127.0.0.1 (sets sim.runtime.type)")
+    p.add_argument("--realtime", action="store_true",
+                   help="with --runtime zenoh: pace to the wall clock and count deadline "
+                   "misses per node (sets sim.runtime.realtime)")
+
+
+def runtime_overrides(args: argparse.Namespace) -> list[str]:
+    """The ``--set`` overrides of ``--runtime`` and ``--realtime``."""
+    out = []
+    if getattr(args, "runtime", None):
+        out.append(f"sim.runtime.type={args.runtime}")
+    if getattr(args, "realtime", False):
+        out.append("sim.runtime.realtime=true")
+    return out
+
+
+def add_node_parser(sub: Any, common: Any) -> None:
+    """The ``node`` subcommand (``sub``: the CLI's subparsers; ``common``: adds --config,
+    --set, --debug)."""
+    p = sub.add_parser(
+        "node",
+        help="run one node (simulator, planner, observer, controller, modulator) over Zenoh",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    p.add_argument("role", choices=ROLES, metavar="ROLE", help="one of: " + ", ".join(ROLES))
+    p.add_argument("--scenario", default="circle", choices=TRACKING,
+                   help="the mission the planner plans (default circle)")
+    p.add_argument("--floor", metavar="flat|default|PATH.png", help="sets floor.map")
+    p.add_argument("--seed", type=int, help="sets seed")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help=f"Zenoh endpoint to connect to (repeatable; default {DEFAULT_CONNECT}"
+                   " unless --listen is given)")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (makes the node "
+                   "a peer)")
+    p.add_argument("--namespace", default="", metavar="NS",
+                   help="prefix of every key (topic /cmd/wheel → NS/cmd/wheel)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--initial-state", metavar="S",
+                   help="observer, simulator: start here (7 comma-separated numbers) instead "
+                   "of the planner's first state")
+    p.add_argument("--start-time", type=float, metavar="EPOCH_S",
+                   help="wall-clock time of node time 0 [s since the epoch] (default: now); "
+                   "give the controller and the planner the same to share the plan's clock")
+    p.add_argument("--report", metavar="FILE.json",
+                   help="write what the node saw (rejected messages, deadline misses) here")
+    p.add_argument("--lockstep", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--run-dir", help=argparse.SUPPRESS)
+    p.add_argument("--stream", action="store_true", help=argparse.SUPPRESS)
+    common(p)
+
+
+def _state(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 7:
+        raise ConfigError(f"--initial-state {text!r}: expected 7 comma-separated numbers")
+    return values
+
+
+def run_node(args: argparse.Namespace) -> int:
+    from flatfloor.runtime import process_node as pn
+    from flatfloor.runtime.zenoh_transport import open_session
+    from flatfloor.scenarios import tracking_setup
+
+    overrides = list(args.set or [])
+    if args.floor is not None:
+        overrides.append(f"floor.map={args.floor}")
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    cfg = load_config(args.config or [], overrides)
+    initial = _state(args.initial_state) if args.initial_state else None
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration {args.duration}: must be positive")
+    if args.lockstep and not (args.connect and args.run_dir):
+        raise ConfigError("--lockstep: needs --connect and --run-dir (it is started by "
+                          "flatfloor run --runtime zenoh)")
+    setup = tracking_setup(args.scenario, cfg, check_roles=False)
+    if args.role in ("observer", "controller", "modulator"):
+        setup.roles.cls(args.role)  # its implementation only: a one-line error if it is bad
+    pn.install_stop_handlers(watch_parent=args.lockstep)
+    connect = tuple(args.connect) or (() if args.listen else (DEFAULT_CONNECT,))
+    mode = "client" if args.lockstep or not args.listen else "peer"
+    session = open_session(mode, listen=tuple(args.listen), connect=connect)
+    ns = args.namespace
+    report: dict[str, Any] | None = None
+    status = 0
+    try:
+        if args.role == "planner":
+            try:
+                pn.serve_planner(setup, session, ns)
+            except (pn.Stop, KeyboardInterrupt):
+                pass
+        elif args.role == "simulator":
+            if args.lockstep:
+                status = pn.run_simulator_lockstep(setup, session, Path(args.run_dir),
+                                                   namespace=ns, stream=args.stream)
+            else:
+                report = pn.run_simulator_wallclock(
+                    setup, session, namespace=ns, initial_state=initial,
+                    duration_s=args.duration, stamp_offset_ns=pn.epoch_offset(args.start_time),
+                )
+        else:
+            try:
+                report = pn.serve_role(
+                    args.role, setup, session, namespace=ns, lockstep=args.lockstep,
+                    initial_state=initial, duration_s=args.duration,
+                    stamp_offset_ns=pn.epoch_offset(args.start_time),
+                )
+            except pn.Stop:
+                pass
+    finally:
+        session.close()
+    if report is not None and not args.lockstep:
+        deadlines = pn.summarize_deadlines(report["deadlines"])
+        rejected = {t: s["rejected"] for t, s in report["topics"].items() if s["rejected"]}
+        print(f"{args.role}: deadline misses {deadlines}; rejected messages "
+              f"{json.dumps(rejected) if rejected else 'none'}", file=sys.stderr)
+        if args.report:
+            Path(args.report).write_text(json.dumps(report, indent=2, default=str) + "\n")
+    return status

@@ -1,0 +1,470 @@
+"""What each process of the Zenoh runtime runs: one role of a tracking run.
+
+Roles (``flatfloor node ROLE``):
+
+- ``planner`` plans the scenario's mission, then answers requests for the trajectory on the
+  service ``/planner/get_trajectory`` (a Zenoh queryable: an empty request, the
+  ``flatfloor_msgs/Trajectory`` CDR as the reply, the planning time in its attachment) and
+  publishes it once on ``/planner/trajectory``.
+- ``observer``, ``controller``, ``modulator`` host their node (:class:`NodeHost`); the
+  observer and the controller first ask the planner for the trajectory (the initial estimate;
+  the plan to track).
+- ``simulator`` is the plant, the motion capture, the wheel encoder and the recorder. In a
+  lock-step run (``--lockstep``) it drives time: it runs the same executor as the in-process
+  runtime, in the same node order, with the other nodes stepped over Zenoh
+  (:class:`RemoteNode`), so the run is the in-process run, bit for bit; with
+  ``sim.runtime.realtime`` it paces the ticks to the wall clock and counts each node's
+  deadline misses. At the end (or when a node is lost, or on a signal) it writes what it
+  recorded into the run folder, where the supervisor (:mod:`flatfloor.runtime.process`)
+  picks it up.
+
+Without ``--lockstep`` every role runs on the wall clock against whatever publishes its input
+topics (the real platform's motion capture and thruster driver, a ROS 2 system through a
+bridge): see the README, "Running on the platform".
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import zenoh
+
+from flatfloor.runtime.messages import Message, PlannedTrajectory
+from flatfloor.runtime.node import NS_PER_S, Executor, Node
+from flatfloor.runtime.zenoh_transport import (
+    MESSAGE_TYPES,
+    NodeHost,
+    NodeLost,
+    RemoteNode,
+    SeqBook,
+    TickClock,
+    TopicReader,
+    TopicWriter,
+    TransportError,
+    control_key,
+    decode_message,
+    encode_message,
+    pack_json,
+    pack_tick_record,
+    topic_key,
+    unpack_json,
+)
+
+if TYPE_CHECKING:
+    from flatfloor.scenarios import TrackingSetup
+
+ROLES = ("planner", "observer", "controller", "modulator", "simulator")
+"""The processes of a Zenoh run, in the order they are started."""
+REMOTE_NODES = ("observer", "controller", "modulator")
+"""The nodes the simulator steps over Zenoh."""
+SIMULATOR_NODES = ("mocap", "wheel_encoder", "recorder", "plant")
+PLANNER_SERVICE = "/planner/get_trajectory"
+STATUS_KEY = "_flatfloor/status"
+TICKS_KEY = "_flatfloor/ticks"
+RESULT_ARRAYS = "result.npz"
+RESULT_INFO = "result.json"
+
+
+class Stop(Exception):  # noqa: N818 - a request, not an error
+    """Raised in the main thread when the process is asked to stop (SIGTERM, parent gone)."""
+
+
+def install_stop_handlers(watch_parent: bool) -> None:
+    """SIGTERM raises :class:`Stop`; with ``watch_parent``, so does the end of stdin (the
+    supervisor holds its other end: if the supervisor dies, the node stops)."""
+
+    def on_term(signum: int, frame: object) -> None:
+        raise Stop(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGTERM, on_term)
+    if watch_parent:
+
+        def watch() -> None:
+            try:  # the raw descriptor: no buffer lock held at interpreter shutdown
+                while os.read(0, 64):
+                    pass
+            except OSError:
+                pass
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+# ----------------------------------------------------------------------------- planner
+
+
+def fetch_trajectory(
+    session: Any, namespace: str, timeout_s: float
+) -> tuple[PlannedTrajectory, float]:
+    """Ask the planner for the trajectory (retrying while it plans); return it and the
+    planning time [s]."""
+    key = topic_key(PLANNER_SERVICE, namespace)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for reply in session.get(key, timeout=min(5.0, timeout_s)):
+            if reply.ok is None:
+                raise TransportError(f"planner: {bytes(reply.err.payload.to_bytes())!r}")
+            msg = decode_message(PlannedTrajectory, bytes(reply.ok.payload.to_bytes()))
+            att = reply.ok.attachment
+            meta = unpack_json(att) if att is not None else {}
+            assert isinstance(msg, PlannedTrajectory)
+            return msg, float(meta.get("plan_time_s", 0.0))
+        if time.monotonic() > deadline:
+            raise NodeLost("planner", f"did not answer {PLANNER_SERVICE} in {timeout_s:g} s")
+        time.sleep(0.05)
+
+
+def serve_planner(setup: TrackingSetup, session: Any, namespace: str) -> None:
+    """Plan the mission, then answer trajectory requests until stopped."""
+    from flatfloor.control.nodes import trajectory_message
+    from flatfloor.scenarios import plan_mission
+
+    traj, plan_time = plan_mission(setup.mission, setup.cfg)
+    msg = trajectory_message(0, traj)
+    payload = encode_message(msg)
+    meta = pack_json({"plan_time_s": plan_time})
+    service = session.declare_queryable(topic_key(PLANNER_SERVICE, namespace))
+    TopicWriter(session, "/planner/trajectory", PlannedTrajectory, namespace=namespace).publish(
+        msg
+    )
+    while True:
+        query = service.recv()
+        query.reply(query.key_expr, payload, attachment=meta)
+        query.drop()
+
+
+# ----------------------------------------------------------------------------- control nodes
+
+
+def _start_state(args_state: list[float] | None, traj: PlannedTrajectory | None) -> Any:
+    from flatfloor.control.trajectory import Trajectory
+
+    if args_state is not None:  # a one-knot stand-in: only x[0] is used
+        x = np.asarray(args_state, dtype=float).reshape(1, 7)
+        return Trajectory(np.zeros(1), x, np.zeros((1, 1)), np.zeros((1, 7)))
+    assert traj is not None
+    from flatfloor.control.nodes import message_trajectory
+
+    return message_trajectory(traj)
+
+
+def build_role_node(
+    role: str,
+    setup: TrackingSetup,
+    session: Any,
+    namespace: str,
+    initial_state: list[float] | None = None,
+) -> tuple[Node, dict[str, Message]]:
+    """The node of ``observer``, ``controller`` or ``modulator`` and the inputs it is given
+    rather than reading a topic (the controller's trajectory)."""
+    from flatfloor.scenarios import build_tracking_nodes
+
+    timeout = setup.cfg.sim.runtime.startup_timeout
+    given: dict[str, Message] = {}
+    traj = None
+    if role == "controller" or (role == "observer" and initial_state is None):
+        traj_msg, _ = fetch_trajectory(session, namespace, timeout)
+        traj = _start_state(None, traj_msg)
+        if role == "controller":
+            given["trajectory"] = traj_msg
+    elif role == "observer":
+        traj = _start_state(initial_state, None)
+    node = build_tracking_nodes(setup, trajectory=traj, only=(role,))[role]
+    return node, given
+
+
+def serve_role(
+    role: str,
+    setup: TrackingSetup,
+    session: Any,
+    *,
+    namespace: str = "",
+    lockstep: bool,
+    initial_state: list[float] | None = None,
+    duration_s: float | None = None,
+    stamp_offset_ns: int = 0,
+) -> dict[str, Any]:
+    """Run the node of ``role`` (observer, controller, modulator) until the run's end
+    (lock-step) or ``duration_s`` / a signal (wall clock); return its report."""
+    node, given = build_role_node(role, setup, session, namespace, initial_state)
+    host = NodeHost(
+        session, [node], namespace=namespace, lockstep=lockstep,
+        n_thrusters=setup.model.n_thrusters, given=given, stamp_offset_ns=stamp_offset_ns,
+    )
+    try:
+        if lockstep:
+            host.declare_lockstep()
+            host.serve_lockstep(setup.cfg.sim.runtime.step_timeout)
+        else:
+            try:
+                host.serve_wallclock(duration_s)
+            except (Stop, KeyboardInterrupt):
+                pass
+        return host.report()
+    finally:
+        host.close()
+
+
+# ----------------------------------------------------------------------------- simulator
+
+
+class _Publishing(Node):
+    """A local node whose outputs are also published on the bus (numbered in the book)."""
+
+    def __init__(self, inner: Node, writers: Mapping[str, TopicWriter], book: SeqBook) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.period_ns = inner.period_ns
+        self.inputs = inner.inputs
+        self.outputs = inner.outputs
+        self.writers = writers
+        self.book = book
+
+    def _out(self, out: dict[str, Message]) -> dict[str, Message]:
+        for port, msg in out.items():
+            topic = self.outputs[port].topic
+            self.book.set(topic, self.writers[topic].publish(msg))
+        return out
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        return self._out(self.inner.reset(t_ns))
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        return self._out(self.inner.step(t_ns, inputs))
+
+
+def describe_remote(session: Any, name: str, namespace: str, timeout_s: float,
+                    alive: Callable[[], None] = lambda: None) -> dict[str, Any]:
+    """Wait until the node ``name`` answers ``describe``; return its description."""
+    key = control_key(name, "describe", namespace)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for reply in session.get(key, timeout=2.0):
+            if reply.ok is not None:
+                return dict(unpack_json(reply.ok.payload))
+        if time.monotonic() > deadline:
+            raise NodeLost(name, f"did not come up in {timeout_s:g} s")
+        alive()
+        time.sleep(0.05)
+
+
+def _status(session: Any, namespace: str, **data: Any) -> None:
+    session.put(topic_key(STATUS_KEY, namespace), pack_json(data))
+
+
+def write_result(run_dir: Path, arrays: Mapping[str, np.ndarray], info: Mapping[str, Any]) -> None:
+    """The simulator's record of the run, written whole or not at all."""
+    tmp = run_dir / (RESULT_ARRAYS + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, run_dir / RESULT_ARRAYS)
+    tmp_info = run_dir / (RESULT_INFO + ".tmp")
+    tmp_info.write_text(json.dumps(info, allow_nan=True))
+    os.replace(tmp_info, run_dir / RESULT_INFO)
+
+
+def run_simulator_lockstep(
+    setup: TrackingSetup,
+    session: Any,
+    run_dir: Path,
+    *,
+    namespace: str = "",
+    stream: bool = False,
+) -> int:
+    """Drive a lock-step run from this process; write the result into ``run_dir``.
+
+    With ``stream``, every tick's new messages go to the supervisor as a tick record
+    (:func:`~flatfloor.runtime.zenoh_transport.pack_tick_record`, key ``_flatfloor/ticks``)
+    for its log and live view.
+
+    Returns 0 when the run completed, 3 when a node was lost (the result holds the part
+    that ran and the reason), 130 when interrupted.
+    """
+    from flatfloor.runtime.recorder import Recorder
+    from flatfloor.scenarios import TRACKING_NODES, build_tracking_nodes, run_events
+    from flatfloor.sim.floor import load_floor
+    from flatfloor.sim.plant import Plant
+    from flatfloor.sim.sensors import MotionCapture
+
+    rt = setup.cfg.sim.runtime
+    floor = load_floor(setup.cfg.floor)
+    traj_msg, plan_time = fetch_trajectory(session, namespace, rt.startup_timeout)
+    traj = _start_state(None, traj_msg)
+    local = build_tracking_nodes(setup, trajectory=traj, floor=floor, only=SIMULATOR_NODES)
+    plant, mocap, recorder = local["plant"], local["mocap"], local["recorder"]
+    assert isinstance(plant, Plant) and isinstance(mocap, MotionCapture)
+    assert isinstance(recorder, Recorder)
+
+    book = SeqBook()
+    clock = TickClock()
+    n = setup.model.n_thrusters
+    descriptions = {
+        name: describe_remote(session, name, namespace, rt.startup_timeout)
+        for name in REMOTE_NODES
+    }
+    readers: dict[str, TopicReader] = {}
+    for d in descriptions.values():
+        for port in d["outputs"].values():
+            readers[port["topic"]] = TopicReader(
+                session, port["topic"], MESSAGE_TYPES[port["type"]], namespace=namespace,
+                lockstep=True, n_thrusters=n,
+            )
+    remote = {
+        name: RemoteNode(session, d, readers, book, namespace=namespace,
+                         timeout_s=rt.step_timeout, clock=clock)
+        for name, d in descriptions.items()
+    }
+    writers = {
+        p.topic: TopicWriter(session, p.topic, p.type, namespace=namespace)
+        for node in local.values() for p in node.outputs.values()
+    }
+    ex = Executor()
+    for name in TRACKING_NODES:
+        if name in local:
+            ex.add(_Publishing(local[name], writers, book) if local[name].outputs else local[name])
+        elif name in remote:
+            ex.add(remote[name])
+
+    failure: str | None = None
+    status = 0
+    ticks = 0
+    sim_misses = 0
+    sent: dict[str, Message] = {}
+    ticks_pub = session.declare_publisher(
+        topic_key(TICKS_KEY, namespace), congestion_control=zenoh.CongestionControl.BLOCK
+    ) if stream else None
+
+    def send(t_ns: int, extra: Mapping[str, bytes] | None = None) -> None:
+        if ticks_pub is None:
+            return
+        changed: dict[str, bytes] = dict(extra or {})
+        for topic, msg in ex.topics.items():
+            if msg is None or sent.get(topic) is msg:
+                continue
+            sent[topic] = msg
+            src = writers.get(topic)
+            data = src.last_payload if src is not None else readers[topic].latest_payload
+            changed[topic] = data if data is not None else encode_message(msg)
+        st = plant.stats
+        stats = (st.impulse_Ns, st.valve_open_s, st.wheel_saturated_s)
+        ticks_pub.put(pack_tick_record(t_ns, ex.t_ns, stats, changed))
+    _status(session, namespace, state="running", pid=os.getpid())
+    wall0 = time.monotonic()
+    try:
+        ex.reset(0)
+        send(0, {"/planner/trajectory": encode_message(traj_msg)})
+        until = setup.duration_ns + 1
+        base = ex.base_period_ns
+        wall0 = time.monotonic()
+        last_report = wall0
+        while ex.t_ns < until:
+            if rt.realtime:
+                wait = wall0 + ex.t_ns / NS_PER_S - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                clock.deadline = wall0 + (ex.t_ns + base) / NS_PER_S
+            ex.step()
+            send(ex.t_ns - base)
+            ticks += 1
+            if clock.deadline is not None and time.monotonic() > clock.deadline:
+                sim_misses += 1
+            if plant.left_floor:
+                break
+            now = time.monotonic()
+            if now - last_report > 1.0:
+                _status(session, namespace, state="progress", t=ex.t_ns / NS_PER_S)
+                last_report = now
+    except NodeLost as e:
+        failure, status = str(e), 3
+    except (Stop, KeyboardInterrupt) as e:
+        failure, status = f"interrupted ({e or 'SIGINT'})", 130
+    wall_run = time.monotonic() - wall0
+
+    reports: dict[str, Any] = {}
+    for name, node in remote.items():
+        try:
+            reports[name] = node.finish(timeout_s=1.0 if failure else 5.0)
+        except NodeLost:
+            reports[name] = None
+    observer_events = (reports.get("observer") or {}).get("events", [])
+    result = recorder.result()
+    deadlines = {name: node.deadlines.as_dict() for name, node in remote.items()}
+    deadlines["simulator"] = {"steps": ticks, "misses": sim_misses}
+    info = {
+        "failure": failure,
+        "t_reached_s": ex.t_ns / NS_PER_S,
+        "ticks": ticks,
+        "run_wall_s": wall_run,
+        "realtime": rt.realtime,
+        "plan_time_s": plan_time,
+        "plant_stats": vars(plant.stats),
+        "mocap_dropped": mocap.dropped,
+        "events": run_events(plant, mocap, SimpleNamespace(events=observer_events)),
+        "deadlines": deadlines,
+        "topics": {name: (r or {}).get("topics", {}) for name, r in reports.items()},
+    }
+    arrays = {
+        "t": result.t, "x": result.x, "x_ref": result.x_ref, "x_est": result.x_est,
+        "y": result.y, "u": result.u, "traj_t": traj_msg.t, "traj_x": traj_msg.x,
+        "traj_u": traj_msg.u, "traj_dx": traj_msg.dx,
+    }
+    write_result(run_dir, arrays, info)
+    _status(session, namespace, state="done", failure=failure)
+    return status
+
+
+def run_simulator_wallclock(
+    setup: TrackingSetup,
+    session: Any,
+    *,
+    namespace: str = "",
+    initial_state: list[float] | None = None,
+    duration_s: float | None = None,
+    stamp_offset_ns: int = 0,
+) -> dict[str, Any]:
+    """The plant and its sensors on the wall clock, against whatever publishes the commands
+    (a digital twin of the platform for a stack under test)."""
+    from flatfloor.scenarios import build_tracking_nodes
+    from flatfloor.sim.floor import load_floor
+
+    traj = None
+    if initial_state is None:
+        traj_msg, _ = fetch_trajectory(session, namespace, setup.cfg.sim.runtime.startup_timeout)
+        traj = _start_state(None, traj_msg)
+    else:
+        traj = _start_state(initial_state, None)
+    local = build_tracking_nodes(
+        setup, trajectory=traj, floor=load_floor(setup.cfg.floor),
+        only=("mocap", "wheel_encoder", "plant"),
+    )
+    # the plant steps last, as in the lock-step order
+    host = NodeHost(session, list(local.values()), namespace=namespace, lockstep=False,
+                    n_thrusters=setup.model.n_thrusters, stamp_offset_ns=stamp_offset_ns)
+    try:
+        try:
+            host.serve_wallclock(duration_s)
+        except (Stop, KeyboardInterrupt):
+            pass
+        return host.report()
+    finally:
+        host.close()
+
+
+def summarize_deadlines(deadlines: Mapping[str, Mapping[str, Any]]) -> str:
+    """``observer 0/600, controller 1/600, …`` (misses / steps)."""
+    return ", ".join(
+        f"{name} {d.get('misses', 0)}/{d.get('steps', 0)}" for name, d in deadlines.items()
+    )
+
+
+def epoch_offset(start_time: float | None) -> int:
+    """Node time 0 as a wall-clock epoch [ns]: ``start_time`` [s since the epoch] or now."""
+    return int(round(start_time * 1e9)) if start_time is not None else time.time_ns()

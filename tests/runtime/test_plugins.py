@@ -1,0 +1,166 @@
+"""Replaceable modules: resolving ``module:Class`` names for each role, and the one-line
+errors for names and classes that do not fit."""
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from flatfloor.cli import main
+from flatfloor.control.modulators import SigmaDelta
+from flatfloor.control.observer import KalmanFilter
+from flatfloor.control.tvlqr import TVLQR
+from flatfloor.control.waypoints import circle_states
+from flatfloor.errors import ConfigError
+from flatfloor.io.config import load_config
+from flatfloor.model.platform import Platform
+from flatfloor.runtime.plugins import resolve, resolve_roles
+
+
+def test_the_defaults_resolve_to_the_built_in_classes():
+    roles = resolve_roles(load_config())
+    assert roles.controller is TVLQR
+    assert roles.observer is KalmanFilter
+    assert roles.modulator is SigmaDelta
+
+
+@pytest.fixture
+def plugin_file(tmp_path, monkeypatch):
+    """A module of plug-ins in the current directory (as a user's own file would be)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "myctrl.py").write_text(textwrap.dedent("""
+        import numpy as np
+
+        class Zero:
+            '''Built by from_config; always asks for nothing.'''
+            def __init__(self, nu):
+                self.nu = nu
+            @classmethod
+            def from_config(cls, trajectory, platform, cfg, period_s):
+                if cfg.params.get("fail"):
+                    raise ValueError("gain must be positive")
+                return cls(platform.nu)
+            def step(self, t, x_hat):
+                return np.zeros(self.nu)
+
+        class ByConstructor:
+            def __init__(self, trajectory, platform, cfg, period_s):
+                self.nu = platform.nu
+            def step(self, t, x_hat):
+                return np.zeros(self.nu)
+
+        class NoStep:
+            def __init__(self, trajectory, platform, cfg, period_s):
+                pass
+
+        class WrongStep:
+            def __init__(self, trajectory, platform, cfg, period_s):
+                pass
+            def step(self, t):
+                return 0
+
+        class WrongBuild:
+            def __init__(self, gain):
+                pass
+            def step(self, t, x_hat):
+                return 0
+
+        class NoEstimate:
+            def __init__(self, platform, period_s, sensors_cfg, cfg):
+                pass
+            def reset(self, x0, P0=None, t0=0.0):
+                pass
+            def step(self, t, y, y_time, u_sent):
+                return np.zeros(7)
+
+        NOT_A_CLASS = 3
+    """))
+    return tmp_path
+
+
+def error_of(role, name):
+    with pytest.raises(ConfigError) as e:
+        resolve(role, name)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(f"{role}.type: ")
+    return msg
+
+
+def test_a_module_from_the_current_directory_and_a_file_path_both_resolve(plugin_file):
+    assert resolve("controller", "myctrl:Zero").__name__ == "Zero"
+    assert resolve("controller", "myctrl.py:ByConstructor").__name__ == "ByConstructor"
+    assert resolve("controller", str(plugin_file / "myctrl.py") + ":Zero").__name__ == "Zero"
+
+
+@pytest.mark.parametrize(
+    "role, name, expected",
+    [
+        ("controller", "mypkg.ctrl:MyController", "no module named 'mypkg'"),
+        ("controller", "myctrl:Missing", "myctrl has no class 'Missing'"),
+        ("controller", "myctrl:NOT_A_CLASS", "myctrl:NOT_A_CLASS is not a class"),
+        ("controller", "myctrl:NoStep", "NoStep has no step(t, x_hat)"),
+        ("controller", "myctrl:WrongStep", "WrongStep.step does not take (t, x_hat)"),
+        ("controller", "myctrl:WrongBuild",
+         "WrongBuild cannot be built from (trajectory, platform, cfg, period_s)"),
+        ("controller", "tvlqr", "'tvlqr' is not 'package.module:Class'"),
+        ("controller", "missing.py:X", "no such file 'missing.py'"),
+        ("observer", "myctrl:Zero", "Zero has no reset(x0, P0, t0)"),
+        ("modulator", "bang_bang", "'bang_bang' is not one of sigma_delta, pwpf, pwm"),
+        ("modulator", "myctrl:Zero", "Zero has no reset()"),
+    ],
+)
+def test_a_wrong_name_or_a_class_that_does_not_fit_is_a_one_line_error(
+    plugin_file, role, name, expected
+):
+    assert expected in error_of(role, name)
+
+
+def test_an_observer_without_its_estimate_is_caught_when_built(plugin_file):
+    roles = resolve_roles(load_config(overrides=["observer.type=myctrl:NoEstimate"]))
+    cfg = load_config()
+    with pytest.raises(ConfigError, match="observer.type: NoEstimate has no attribute 'x'"):
+        roles.make_observer(Platform.from_config(cfg.platform), 0.1, cfg.sensors, cfg.observer)
+
+
+def test_a_plugin_that_refuses_its_params_is_a_one_line_error(plugin_file):
+    cfg = load_config(overrides=["controller.type=myctrl:Zero", "controller.params={fail: 1}"])
+    roles = resolve_roles(cfg)
+    model = Platform.from_config(cfg.platform)
+    from flatfloor.control.trajectory import Trajectory
+
+    x = circle_states((0.5, 2.0), 0.5, 4, 20.0)[:2]
+    traj = Trajectory.from_knots(np.array([0.0, 5.0]), x, np.zeros((2, model.nu)), model)
+    with pytest.raises(ConfigError, match="controller: Zero could not be built: ValueError: "
+                       "gain must be positive"):
+        roles.make_controller(traj, model, cfg.controller, 0.1)
+
+
+def test_the_cli_reports_a_bad_type_in_one_line_and_writes_nothing(plugin_file, capsys):
+    out = plugin_file / "out"
+    status = main(["run", "circle", "--set", "controller.type=mypkg.ctrl:MyController",
+                   "--out", str(out)])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err == "flatfloor: error: --set: controller.type: no module named 'mypkg'\n" or (
+        err.count("\n") == 1 and "controller.type: no module named 'mypkg'" in err
+    )
+    assert not out.exists()
+
+
+def test_a_plugin_returning_the_wrong_shape_ends_the_run_with_a_one_line_error(
+    plugin_file, capsys
+):
+    (plugin_file / "short.py").write_text(textwrap.dedent("""
+        import numpy as np
+        class Short:
+            def __init__(self, trajectory, platform, cfg, period_s):
+                pass
+            def step(self, t, x_hat):
+                return np.zeros(3)
+    """))
+    status = main(["run", "circle", "--set", "controller.type=short.py:Short",
+                   "--set", "scenario.states=4", "--set", "scenario.duration=1",
+                   "--out", str(plugin_file / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1
+    assert "controller.type: Short.step returned shape (3,), expected (9,)" in err
