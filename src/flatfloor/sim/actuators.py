@@ -45,6 +45,7 @@ class ValveBank:
         self._commanded = np.zeros(self.n, dtype=bool)
         self._open = np.zeros(self.n, dtype=bool)
         self._events: list[tuple[int, int, bool]] = []  # (time_ns, valve, open)
+        self._steady: tuple[tuple[int, bytes], NDArray[np.bool_]] | None = None
 
     def set_fault(self, valve: int, fault: str) -> None:
         """From now on valve ``valve`` is "failed" (never opens), "stuck_open" (never closes)
@@ -61,9 +62,14 @@ class ValveBank:
         A valve that changes state at time τ is in its new state for every step starting at or
         after τ.
         """
-        if not self._events and np.array_equal(command, self._commanded):
+        command = np.asarray(command, dtype=bool)
+        if not self._events and command.tobytes() == self._commanded.tobytes():
+            # nothing changes during the period: the same (cached, read-only) profile
             steady = self._open & ~self.failed | self.stuck_open
-            return np.broadcast_to(steady, (steps, self.n))
+            key = (steps, steady.tobytes())
+            if self._steady is None or self._steady[0] != key:
+                self._steady = (key, np.broadcast_to(steady, (steps, self.n)))
+            return self._steady[1]
         changed = np.flatnonzero(command != self._commanded)
         for i in changed:
             on = bool(command[i])

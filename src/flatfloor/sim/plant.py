@@ -83,8 +83,12 @@ class Plant(Node):
         self.steps = period_ns // self.dt_ns
         self.valves = valves or ValveBank(platform.n_thrusters)
         self.friction = wheel_friction
-        self._pads = contact_points(platform, contact)
-        self._floor_args = floor.kernel_args()
+        p = platform
+        self._kernel_args = (
+            dt, p.mass, p.inertia, p.wheel_inertia, p.wrench_matrix, p.wheel_torque_limit,
+            p.wheel_speed_limit, wheel_friction[0], wheel_friction[1],
+            contact_points(platform, contact), *floor.kernel_args(),
+        )
         self._u = np.zeros((self.steps, platform.nu))
         self.fault_schedule = sorted(fault_schedule, key=lambda f: f.at)
         self.area = area
@@ -120,6 +124,9 @@ class Plant(Node):
         self.x = self.x0.copy()
         self.valves.reset()
         self.stats = PlantStats()
+        self._profile: object = None
+        self._torque = 0.0
+        self._open_s = self._impulse = 0.0
         self.events: list[dict[str, object]] = []
         self.left_floor = False
         self._next_fault = 0
@@ -165,18 +172,18 @@ class Plant(Node):
             else np.zeros(self.platform.n_thrusters, dtype=bool)
         )
         profile = self.valves.open_profile(t_ns, on, self.steps, self.dt_ns)
+        torque = wheel.torque if isinstance(wheel, WheelCommand) else 0.0
         u = self._u
-        u[:, 0] = wheel.torque if isinstance(wheel, WheelCommand) else 0.0
-        np.multiply(profile, self.platform.forces, out=u[:, 1:])
-        open_steps = profile.sum(axis=0)
-        p = self.platform
-        self.x, saturated = advance(
-            self.x, u, self.dt, p.mass, p.inertia, p.wheel_inertia, p.wrench_matrix,
-            p.wheel_torque_limit, p.wheel_speed_limit, self.friction[0], self.friction[1],
-            self._pads, *self._floor_args,
-        )
-        self.stats.valve_open_s += float(open_steps.sum()) * self.dt
-        self.stats.impulse_Ns += float(open_steps @ p.forces) * self.dt
+        if profile is not self._profile or torque != self._torque:  # else: u is unchanged
+            u[:, 0] = torque
+            np.multiply(profile, self.platform.forces, out=u[:, 1:])
+            open_steps = profile.sum(axis=0)
+            self._open_s = float(open_steps.sum()) * self.dt
+            self._impulse = float(open_steps @ self.platform.forces) * self.dt
+            self._profile, self._torque = profile, torque
+        self.x, saturated = advance(self.x, u, *self._kernel_args)
+        self.stats.valve_open_s += self._open_s
+        self.stats.impulse_Ns += self._impulse
         self.stats.wheel_saturated_s += saturated * self.dt
         if (saturated > 0) != self._wheel_saturated:
             self._wheel_saturated = saturated > 0

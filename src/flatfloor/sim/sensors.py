@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from bisect import insort
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -25,21 +25,21 @@ def yaw_quaternion(theta: float) -> NDArray[np.float64]:
     return np.array([math.cos(0.5 * theta), 0.0, 0.0, math.sin(0.5 * theta)])
 
 
-def quaternion_multiply(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+def quaternion_multiply(
+    a: Sequence[float], b: Sequence[float]
+) -> tuple[float, float, float, float]:
     """Hamilton product a ⊗ b of quaternions (w, x, y, z)."""
     aw, ax, ay, az = (float(v) for v in a)
     bw, bx, by, bz = (float(v) for v in b)
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
     )
 
 
-def quaternion_yaw(q: NDArray[np.float64]) -> float:
+def quaternion_yaw(q: Sequence[float]) -> float:
     """Heading [rad] in [−π, π) of a unit quaternion (w, x, y, z) (rotation about z)."""
     w, x, y, z = q
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -102,17 +102,21 @@ class MotionCapture(Node):
     def measure(self, state: PlatformState) -> MocapPose:
         """One noisy sample of the true state (draws from the rng)."""
         c = self.cfg
-        x = state.x
-        n = self.rng.standard_normal(6)
-        delta = self._sigma_angle * float(n[2])
-        q = quaternion_multiply(yaw_quaternion(float(x[2])), yaw_quaternion(delta))
+        x0, x1, th, v0, v1, w, _ = state.x.tolist()
+        n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
+        # the true orientation times the unit quaternion of the noise angle (both about z)
+        h, d = 0.5 * th, 0.5 * self._sigma_angle * n2
+        q = quaternion_multiply(
+            (math.cos(h), 0.0, 0.0, math.sin(h)), (math.cos(d), 0.0, 0.0, math.sin(d))
+        )
+        sp, sv = c.sigma_position, c.sigma_velocity
         return MocapPose(
             stamp_ns=state.stamp_ns,
-            position=x[0:2] + c.sigma_position * n[0:2],
-            orientation=q,
+            position=np.array((x0 + sp * n0, x1 + sp * n1)),
+            orientation=np.array(q),
             theta=quaternion_yaw(q),
-            velocity=x[3:5] + c.sigma_velocity * n[3:5],
-            angular_velocity=float(x[5]) + c.sigma_angular_velocity * float(n[5]),
+            velocity=np.array((v0 + sv * n3, v1 + sv * n4)),
+            angular_velocity=w + c.sigma_angular_velocity * n5,
         )
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
