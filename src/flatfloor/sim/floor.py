@@ -217,33 +217,40 @@ def __getattr__(name: str) -> Any:
 # --------------------------------------------------------------------------------------------
 
 
-def _prefilter_matrix(n: int) -> NDArray[np.float64]:
-    """Linear map, shape (n + 2, n), from n samples to n + 2 natural-spline coefficients.
+def _prefilter(f: NDArray[np.float64], axis: int) -> NDArray[np.float64]:
+    """Natural-spline coefficients along ``axis``: n samples → n + 2 coefficients.
 
-    Coefficients ``c_{-1} … c_n`` (row 0 is ``c_{-1}``) of the interpolating cubic B-spline
+    Coefficients ``c_{-1} … c_n`` (index 0 is ``c_{-1}``) of the interpolating cubic B-spline
     with natural end conditions: ``(c_{i−1} + 4 c_i + c_{i+1}) / 6 = f_i`` for every sample and
     zero second derivative at both ends, ``c_{−1} − 2 c_0 + c_1 = 0`` (so ``c_0 = f_0``) and
-    likewise at ``n − 1``.
+    likewise at ``n − 1``. The tridiagonal system is solved by the Thomas algorithm with
+    element-wise operations only, so the result is the same bit for bit whatever the number of
+    BLAS threads (a matrix product would not be).
     """
-    full = np.zeros((n, n))
-    full[0, 0] = 1.0
-    full[n - 1, n - 1] = 1.0
+    g = np.moveaxis(np.asarray(f, dtype=float), axis, 0)
+    n = g.shape[0]
+    c = np.empty((n + 2, *g.shape[1:]))
+    c[1] = g[0]
+    c[n] = g[n - 1]
     m = n - 2
     if m > 0:
-        from scipy.linalg import solve_banded
-
-        band = np.empty((3, m))
-        band[0], band[1], band[2] = 1.0, 4.0, 1.0
-        rhs = np.zeros((m, n))
-        rhs[:, 1 : n - 1] = 6.0 * np.eye(m)
-        rhs[0, 0] -= 1.0
-        rhs[m - 1, n - 1] -= 1.0
-        full[1 : n - 1] = solve_banded((1, 1), band, rhs)
-    out = np.empty((n + 2, n))
-    out[1 : n + 1] = full
-    out[0] = 2.0 * full[0] - full[1]
-    out[n + 1] = 2.0 * full[n - 1] - full[n - 2]
-    return out
+        rhs = 6.0 * g[1 : n - 1]
+        rhs[0] = rhs[0] - g[0]
+        rhs[m - 1] = rhs[m - 1] - g[n - 1]
+        # forward sweep of 4 on the diagonal, 1 off it
+        diag = np.empty(m)
+        diag[0] = 4.0
+        for i in range(1, m):
+            diag[i] = 4.0 - 1.0 / diag[i - 1]
+        for i in range(1, m):
+            rhs[i] = rhs[i] - rhs[i - 1] / diag[i - 1]
+        x = c[2 : n]
+        x[m - 1] = rhs[m - 1] / diag[m - 1]
+        for i in range(m - 2, -1, -1):
+            x[i] = (rhs[i] - x[i + 1]) / diag[i]
+    c[0] = 2.0 * c[1] - c[2]
+    c[n + 1] = 2.0 * c[n] - c[n - 1]
+    return np.moveaxis(c, 0, axis)
 
 
 def _parse_size(size: SizeLike) -> tuple[float, float]:
@@ -343,9 +350,7 @@ class FloorMap:
             raise FloorMapError("floor heights: must all be finite numbers [m]")
         ny, nx = grid.shape
         world = grid[::-1, :]  # row index increasing with y
-        py_ = _prefilter_matrix(ny)
-        px_ = py_ if nx == ny else _prefilter_matrix(nx)
-        coeffs = py_ @ world @ px_.T
+        coeffs = _prefilter(_prefilter(world, 0), 1)
         coeffs = np.ascontiguousarray(coeffs)
         coeffs.setflags(write=False)
         return cls(
