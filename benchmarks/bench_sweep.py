@@ -5,8 +5,12 @@ The campaign: the 200 s circle on the default floor map, N runs (default 12) dis
 plant's mass, each thruster's force scale and the sensor-noise seed; success e_xy < 5 cm.
 Both backends get the same number of workers (default: the usable cores) with one thread
 each. Runs per minute count the whole campaign call (worker start-up, every run, journaling;
-figures off); the Dask cluster's own start-up is timed separately. The two per-run tables must
-agree byte for byte (wall-time columns aside), which the script checks.
+figures off); the Dask cluster's own start-up is timed separately. The rounds alternate the
+backends and the best round counts (a shared machine's load varies); the CPU time per run
+(the worker's own, insensitive to other jobs) gives the contention-free steady state; the
+first run of each worker process is the costly one (imports, compiled kernels, NLP build).
+The two per-run tables must agree byte for byte (wall-time columns aside), which the script
+checks.
 
 Run: `.venv/bin/python benchmarks/bench_sweep.py [--runs N] [--workers W] [--rounds R]`
 (about two minutes on 2 cores).
@@ -79,6 +83,7 @@ def main() -> None:
     load = os.getloadavg()[0]  # before we start: what else the machine is doing
     times: dict[str, list[float]] = {"local processes": [], "Dask LocalCluster": []}
     walls: dict[str, list[float]] = {k: [] for k in times}
+    cpus: dict[str, list[float]] = {k: [] for k in times}
     cluster_start: list[float] = []
     reports: dict[str, CampaignReport] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -92,6 +97,7 @@ def main() -> None:
             reports["Dask LocalCluster"] = rep
             for name, r in reports.items():
                 walls[name] += [x.metrics["wall_time_s"] for x in r.table.records]
+                cpus[name] += [x.cpu_s for x in r.table.records]
         same = deterministic(Path(tmp) / "local" / "runs.csv") == \
             deterministic(Path(tmp) / "dask" / "runs.csv")
 
@@ -100,16 +106,19 @@ def main() -> None:
           f"map, {args.workers} workers × 1 thread, {args.rounds} alternating rounds")
     print(f"Dask LocalCluster start-up: {min(cluster_start):.2f} s best (not counted below)")
     print("| backend | campaign wall time, best / each round [s] | runs per minute (best) "
-          "| median run wall time [s] | success rate |")
-    print("|---|---|---|---|---|")
+          "| run wall time, median / min [s] | run CPU time, median / first [s] "
+          "| success rate |")
+    print("|---|---|---|---|---|---|")
     for name, ts in times.items():
         each = ", ".join(f"{t:.1f}" for t in ts)
         rate = reports[name].summary["success_rate"]
+        w, c = walls[name], cpus[name]
         print(f"| {name} | {min(ts):.1f} / {each} | {60 * args.runs / min(ts):.1f} "
-              f"| {statistics.median(walls[name]):.2f} | {rate:.0%} |")
-    best_wall = min(statistics.median(w) for w in walls.values())
-    print(f"ideal (workers × 60 s / median run wall time): {60 * args.workers / best_wall:.1f} "
-          "runs per minute")
+              f"| {statistics.median(w):.2f} / {min(w):.2f} "
+              f"| {statistics.median(c):.2f} / {max(c):.2f} | {rate:.0%} |")
+    steady = statistics.median(c for cs in cpus.values() for c in cs)
+    print(f"steady state without contention (workers × 60 s / median run CPU time): "
+          f"{60 * args.workers / steady:.1f} runs per minute")
     print(f"per-run tables identical (wall-time columns aside): {same}")
     if not same:
         raise SystemExit("the two backends disagree")

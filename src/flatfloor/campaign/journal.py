@@ -4,7 +4,7 @@ One JSON object per line. The first line is the campaign header (``"type": "camp
 fingerprint and what it is made of: scenario, campaign seed, dispersions, base-config hash,
 height-map hashes, plus the full base config for reference). Every later line is one finished
 run (``"type": "run"``: index, config seed, dispersed values, metrics or error, worker, elapsed
-time), appended by the coordinating process as soon as the run is back, flushed and synced
+and CPU time), appended by the coordinating process as soon as the run is back, flushed and synced
 per line. A run killed half-way leaves no line; a line cut short by a kill is dropped on the
 next start. When an index appears twice (``--retry-failed``), the last line wins.
 
@@ -40,7 +40,8 @@ class RunRecord:
     metrics: dict[str, Any] | None
     error: str | None
     worker: str = ""
-    elapsed_s: float = 0.0
+    elapsed_s: float = 0.0  # wall time in the worker, floor loading included [s]
+    cpu_s: float = 0.0  # CPU time of the worker process during the run [s]
 
     @property
     def ok(self) -> bool:
@@ -56,6 +57,7 @@ class RunRecord:
             "error": self.error,
             "worker": self.worker,
             "elapsed_s": self.elapsed_s,
+            "cpu_s": self.cpu_s,
         }
 
     @classmethod
@@ -63,6 +65,7 @@ class RunRecord:
         return cls(
             int(d["index"]), int(d["seed"]), dict(d["values"]), d["metrics"], d["error"],
             str(d.get("worker", "")), float(d.get("elapsed_s", 0.0)),
+            float(d.get("cpu_s", 0.0)),
         )
 
 

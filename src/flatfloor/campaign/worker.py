@@ -74,16 +74,16 @@ def execute_run(spec: RunSpec) -> RunRecord:
 
     worker = f"{socket.gethostname()}:{os.getpid()}"
     with _RUN_LOCK:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             outcome = run_scenario(spec.scenario, spec.config, floor_for(spec.config.floor))
         except Exception as e:  # noqa: BLE001 - any failure of the run is the run's result
             message = " ".join(str(e).split()) or type(e).__name__
             return RunRecord(
                 spec.index, spec.seed, spec.values, None, f"{type(e).__name__}: {message}",
-                worker, time.perf_counter() - t0,
+                worker, time.perf_counter() - t0, time.process_time() - c0,
             )
-    return RunRecord(
-        spec.index, spec.seed, spec.values, _clean(outcome.metrics), None, worker,
-        time.perf_counter() - t0,
-    )
+        return RunRecord(
+            spec.index, spec.seed, spec.values, _clean(outcome.metrics), None, worker,
+            time.perf_counter() - t0, time.process_time() - c0,
+        )
