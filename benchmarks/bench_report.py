@@ -110,7 +110,7 @@ def main() -> None:
     print(f"| run without log, best of {args.repeat} | {min(plain):.3f} s |")
     print(f"| run with log, best of {args.repeat} | {t_run:.3f} s |")
     print(f"| difference of the bests (noisy) | {t_run - min(plain):+.3f} s |")
-    print(f"| logger's own time in the run (hook calls + file), best of {args.repeat} | "
+    print(f"| logger's own CPU time in the run (hook calls + file), best of {args.repeat} | "
           f"{hook_time:.3f} s |")
     print(f"| messages in the log | {n_msgs} (+ {n_peer - n_msgs} views: /tf, /planner/path) |")
     print(f"| log size | {size / 1e6:.2f} MB = {size / 1e6 / sim_min:.2f} MB per simulated "
@@ -133,16 +133,17 @@ def _hook_time(cfg, floor, period, path, repeat) -> float:
         logger = TopicLogger([log], period)
         spent = [0.0]
 
+        # CPU time of this process: what other jobs on the machine take is not counted
         def hook(t_ns, ex, logger=logger, spent=spent):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             logger(t_ns, ex)
-            spent[0] += time.perf_counter() - t0
+            spent[0] += time.process_time() - t0
 
         run_scenario("circle", cfg, floor, on_tick=hook)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         logger.finish()
         log.close()
-        spent[0] += time.perf_counter() - t0
+        spent[0] += time.process_time() - t0
         best = min(best, spent[0])
     return best
 

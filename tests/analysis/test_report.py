@@ -321,6 +321,11 @@ def test_report_renders_in_chromium_and_the_replay_plays(circle_run, tmp_path):
                          "s.dispatchEvent(new Event('input'))")
         mid = browser.evaluate("window.flatfloorReplay.time()")
         assert mid == pytest.approx(browser.evaluate("window.flatfloorReplay.end") / 2, rel=0.02)
+        # show a moment with thrusters firing in the screenshot
+        browser.evaluate(
+            "const r = JSON.parse(document.getElementById('flatfloor-data').textContent).runs[0];"
+            "const k = r.on.findIndex((b, i) => i > r.on.length / 3 && b !== 0);"
+            "window.flatfloorReplay.seek(r.t[Math.max(k, 0)])")
         ARTEFACTS.mkdir(exist_ok=True)
         browser.screenshot(ARTEFACTS / "report.png", 1400)
         assert browser.errors() == []

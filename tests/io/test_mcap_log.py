@@ -264,7 +264,7 @@ def test_live_view_streams_the_run_to_a_websocket_client_on_loopback(tmp_path):
         try:
             with ws_client.connect(live.url, subprotocols=["foxglove.sdk.v1",
                                                            "foxglove.websocket.v1"],
-                                   open_timeout=10) as ws:
+                                   open_timeout=10, close_timeout=1) as ws:
                 channels: dict[int, dict] = {}
                 deadline = time.monotonic() + 20
                 while time.monotonic() < deadline and min(

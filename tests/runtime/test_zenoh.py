@@ -83,7 +83,7 @@ def test_a_reader_rejects_and_counts_malformed_messages(bus):
     ext.put("cmd/thrusters", b"not CDR at all")
     writer.publish(ThrusterCommand(1, np.zeros(3, dtype=bool)))  # 3 thrusters, not 8
     writer.publish(ThrusterCommand(2, np.ones(8, dtype=bool)))
-    until(lambda: reader.poll() or reader.stats.received == 3)
+    until(lambda: reader.poll() >= 0 and reader.stats.received == 3)
     assert reader.stats.rejected == 2
     assert reader.latest is not None and reader.latest.stamp_ns == 2
     assert reader.latest.on.all()
@@ -220,6 +220,7 @@ def test_no_socket_listens_or_connects_beyond_loopback(realtime_run):
 def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run):
     proc, pids, port, out = realtime_run
     children = [psutil.Process(pid) for pid in pids.values()]
+    time.sleep(2.0)  # 20 ticks at 10 Hz
     os.kill(pids["controller"], signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1
@@ -232,8 +233,26 @@ def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run
     # what ran is kept
     m = json.loads((out / "metrics.json").read_text())
     rows = (out / "timeseries.csv").read_text().splitlines()
-    assert 2 < len(rows) < 302 and m["e_xy_m"] is not None
+    assert 10 < len(rows) < 302 and m["e_xy_m"] is not None
     assert (out / "log.partial.mcap").exists()
+
+
+def test_ctrl_c_stops_every_process_and_keeps_what_ran(tmp_path):
+    out = tmp_path / "interrupted"
+    proc = _cli("run", "circle", "--runtime", "zenoh", "--realtime", *SHORT, "--out", str(out),
+                "--quiet")
+    started, _ = _lines_until(proc, r"zenoh: started (.*); router", 60)
+    pids = [int(p) for p in re.findall(r"\d+", started.group(1))]
+    _lines_until(proc, r"all nodes up", 90)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err.strip().splitlines()[-1].startswith("flatfloor: error: interrupted (Ctrl-C)")
+    alive = [p for p in pids if psutil.pid_exists(p)
+             and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
+    assert alive == []
+    assert len((out / "timeseries.csv").read_text().splitlines()) > 2
 
 
 def test_a_node_runs_on_its_own_against_external_topics(bus, tmp_path):

@@ -154,16 +154,16 @@
     var R = r.radius, c = Math.cos(th), s = Math.sin(th);
     function wx(bx, by) { return x + c * bx - s * by; }
     function wy(bx, by) { return y + s * bx + c * by; }
-    // flames first, under the body
+    ctx.fillStyle = "rgba(255,255,255,0.5)";
+    ctx.beginPath(); ctx.arc(X(x), Y(y), R * view.s, 0, 2 * Math.PI); ctx.fill();
+    // thruster flames over the body's fill, under its outline
     var bits = r.on[i] || 0;
     for (var k = 0; k < r.thrusters.length; k++) {
       if (bits & (1 << k)) {
         var p = r.thrusters[k];
-        drawFlame(wx(p[0], p[1]), wy(p[0], p[1]), p[2], p[3], th, Math.max(0.16, R * 0.55));
+        drawFlame(wx(p[0], p[1]), wy(p[0], p[1]), p[2], p[3], th, Math.max(0.18, R * 0.7));
       }
     }
-    ctx.fillStyle = "rgba(255,255,255,0.5)";
-    ctx.beginPath(); ctx.arc(X(x), Y(y), R * view.s, 0, 2 * Math.PI); ctx.fill();
   }
 
   function drawPlatformTop(r, i, color) {
@@ -250,14 +250,16 @@
         Math.hypot(r.x[i] - r.rx[i], r.y[i] - r.ry[i]) * 100 : null;
       var n = 0, bits = r.on[i] || 0;
       while (bits) { n += bits & 1; bits >>= 1; }
-      parts.push((runs.length > 1 ? r.label + ": " : "") +
+      parts.push((runs.length > 1 ? r.label.replace(/[<>&]/g, "") + ": " : "") +
         "e_xy " + (exy === null ? "–" : exy.toFixed(1) + " cm") +
         " · wheel " + (finite(r.wheel[i]) ? r.wheel[i].toFixed(1) + " rad/s" : "–") +
         " · " + n + " firing");
     });
     scaleBar();
     timeLabel.textContent = "t = " + t.toFixed(1) + " s / " + tEnd.toFixed(1) + " s";
-    readout.textContent = parts.join("   |   ");
+    readout.innerHTML = parts.map(function (p, k) {
+      return '<span style="color:' + COLORS[k % COLORS.length] + '">●</span> ' + p;
+    }).join("<br>");
     if (!scrub.matches(":active")) {
       scrub.value = String(Math.round(1000 * (t - tStart) / Math.max(1e-9, tEnd - tStart)));
     }
@@ -308,9 +310,11 @@
   items.push('<span>inner arc: wheel speed / limit</span>');
   legend.innerHTML = items.join("");
 
+  // for scripts and tests: the replay's state, and a seek
   window.flatfloorReplay = {
     time: function () { return t; },
     playing: function () { return playing; },
+    seek: function (time) { t = Math.max(tStart, Math.min(tEnd, time)); draw(); },
     end: tEnd
   };
   resize();

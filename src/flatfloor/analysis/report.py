@@ -109,6 +109,9 @@ class ReportRun:
     figures: dict[str, Path] = field(default_factory=dict)
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)
     """topic → (ROS 2 type, message count) for a run read from a log."""
+    floor: Any = None
+    """The run's :class:`~flatfloor.sim.floor.FloorMap` if loaded (else loaded from the
+    config for the replay's background)."""
 
     @property
     def scenario(self) -> str:
@@ -450,11 +453,15 @@ def comparison_figures(runs: Sequence[ReportRun], out_dir: Path) -> dict[str, Pa
 # ----------------------------------------------------------------------------- floor image
 
 
-def floor_image(config: dict[str, Any] | None, px_per_m: float = 60.0
-                ) -> tuple[str, list[float], list[float]] | None:
+def floor_image(config: dict[str, Any] | None, px_per_m: float = 20.0, upsample: int = 4,
+                floor: Any = None) -> tuple[str, list[float], list[float]] | None:
     """The floor's height map over its usable area as a PNG data URI, the area's extent
     ``[x_min, x_max, y_min, y_max]`` [m] and the height range shown ``[lo, hi]`` [mm]; None
-    for a flat floor or a map that cannot be loaded."""
+    for a flat floor or a map that cannot be loaded.
+
+    The height is evaluated every 1/``px_per_m`` m (the map is smooth over centimetres) and
+    the image upsampled ``upsample`` times (bicubic). ``floor``: the
+    :class:`~flatfloor.sim.floor.FloorMap` if it is loaded already."""
     from PIL import Image
 
     from flatfloor.sim.floor import load_floor
@@ -462,9 +469,12 @@ def floor_image(config: dict[str, Any] | None, px_per_m: float = 60.0
     cfg = _config_model(config)
     if cfg.floor.map == "flat":
         return None
-    try:
-        floor = load_floor(cfg.floor)
-    except (FlatfloorError, OSError):
+    if floor is None:
+        try:
+            floor = load_floor(cfg.floor)
+        except (FlatfloorError, OSError):
+            return None
+    if floor.flat:
         return None
     ax, ay = (float(v) for v in cfg.floor.area)
     nx, ny = max(2, int(ax * px_per_m)), max(2, int(ay * px_per_m))
@@ -474,8 +484,10 @@ def floor_image(config: dict[str, Any] | None, px_per_m: float = 60.0
     lo, hi = float(np.min(h)), float(np.max(h))
     v = (h - lo) / (hi - lo) if hi > lo else np.zeros_like(h)
     rgb = _colormap(v)
+    image = Image.fromarray(rgb, "RGB").resize((nx * upsample, ny * upsample),
+                                               Image.Resampling.BICUBIC)
     buf = io.BytesIO()
-    Image.fromarray(rgb, "RGB").save(buf, format="PNG", optimize=True)
+    image.save(buf, format="PNG")
     uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
     return uri, [-ax / 2, ax / 2, -ay / 2, ay / 2], [lo, hi]
 
@@ -618,7 +630,7 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
     if title is None:
         title = " vs ".join(r.label for r in runs) if len(runs) > 1 else (
             f"{first.scenario or 'run'} — {first.label}")
-    floor = floor_image(first.config)
+    floor = floor_image(first.config, floor=first.floor)
     data = {
         "runs": [_replay_data(r) for r in runs],
         "floor": None if floor is None else {"image": floor[0], "extent": floor[1],

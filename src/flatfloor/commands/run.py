@@ -88,12 +88,17 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
 
     col = paper_column(scenario, cfg.floor.map)
     paper = PAPER_TABLE2[col] if col is not None else None
-    table = Table(title=f"flatfloor run {scenario} · floor {cfg.floor.map} · seed {cfg.seed}",
-                  title_justify="left")
-    table.add_column("metric")
-    table.add_column("this run", justify="right", style="bold")
+    from rich.markup import escape
+
+    heading = f"[bold]flatfloor run {escape(scenario)}[/bold] · floor {escape(cfg.floor.map)}" \
+        f" · seed {cfg.seed}"
     if paper is not None:
-        table.add_column(f"paper: {paper['label']}", justify="right", style="dim")
+        heading += f" · paper column: Table 2, {escape(paper['label'].lower())}"
+    table = Table()
+    table.add_column("metric", no_wrap=True)
+    table.add_column("this run", justify="right", style="bold", no_wrap=True)
+    if paper is not None:
+        table.add_column("paper", justify="right", style="dim", no_wrap=True)
     rows = (("e_x_m", "e_x [cm]", 100), ("e_y_m", "e_y [cm]", 100), ("e_xy_m", "e_xy [cm]", 100),
             ("e_theta_deg", "e_θ [°]", 1), ("max_e_xy_m", "max e_xy [cm]", 100),
             ("firings_per_s", "firings [1/s]", 1), ("impulse_Ns", "impulse [N s]", 1),
@@ -102,14 +107,15 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
             ("wall_time_s", "wall time [s]", 1), ("plan_time_s", "planning time [s]", 1))
     for key, label, scale in rows:
         v = metrics.get(key)
-        cells = [label, "–" if v is None else f"{v * scale:.3g}"]
+        cells = [escape(label), "–" if v is None else f"{v * scale:#.3g}".rstrip(".")]
         if paper is not None:
             p = paper.get(key)
-            cells.append("" if p is None else f"{p * scale:.3g}")
+            cells.append("" if p is None else f"{p * scale:#.3g}".rstrip("."))
         table.add_row(*cells)
     console = Console()
+    console.print(heading)
     console.print(table)
-    console.print(f"wrote {out}/: " + ", ".join(written))
+    console.print(f"wrote {escape(str(out))}/: " + ", ".join(written), highlight=False)
 
 
 def run_run(args: argparse.Namespace) -> int:
@@ -205,7 +211,7 @@ def run_run(args: argparse.Namespace) -> int:
     from flatfloor.analysis.figures import save_figures
 
     paths = save_figures(outcome.result, out / "figures", cfg.plant.wheel_speed_limit)
-    _write_report(args.scenario, cfg, config, outcome, out, paths)
+    _write_report(args.scenario, cfg, config, outcome, out, paths, floor, log.counts())
     written = ["metrics.json", "timeseries.csv", "events.json", LOG_NAME, "figures/*.png",
                "report.html"]
     if quiet:
@@ -218,12 +224,14 @@ def run_run(args: argparse.Namespace) -> int:
 
 
 def _write_report(scenario: str, cfg: Config, config: dict[str, Any], outcome: Any, out: Path,
-                  figures: list[Path]) -> None:
+                  figures: list[Path], floor: Any, topics: dict[str, tuple[str, int]]
+                  ) -> None:
     from flatfloor.analysis.report import ReportRun, geometry_of, write_report
     from flatfloor.io.mcap_log import versions
 
     info = {**versions(), "scenario": scenario, "seed": str(cfg.seed),
             "source": str(out / LOG_NAME), "truth": "/truth/state"}
     run = ReportRun(out.resolve().name or scenario, outcome.result, outcome.metrics, config,
-                    info, geometry_of(config), figures={p.stem: p for p in figures})
+                    info, geometry_of(config), figures={p.stem: p for p in figures},
+                    floor=floor, topics=topics)
     write_report([run], out)

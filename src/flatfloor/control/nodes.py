@@ -149,6 +149,18 @@ class ObserverNode(Node):
         self._counts = (0, 0)
         return {"estimate": self._estimate(t_ns)}
 
+    def warm_up(self, inputs: Mapping[str, Message | None]) -> None:
+        """Run a copy of the observer through one prediction and one measurement update, so
+        that what it compiles or loads on first use is ready before a real-time run's clock
+        starts (this node is untouched; ``inputs`` is not used)."""
+        import copy
+
+        twin = copy.deepcopy(self.observer)
+        twin.reset(self.x0, None, 0.0)
+        h = self.period_ns / NS_PER_S
+        twin.step(h, None, None, np.zeros(self.platform.nu))
+        twin.step(2 * h, self.x0.copy(), h, np.zeros(self.platform.nu))
+
     def _estimate(self, t_ns: int) -> StateEstimate:
         obs = self.observer
         what = f"observer.type: {type(obs).__name__}"
@@ -221,6 +233,15 @@ class ControllerNode(Node):
         self.make_controller = make_controller
         self.period_ns = period_ns
 
+    def warm_up(self, inputs: Mapping[str, Message | None]) -> None:
+        """Build the controller of a trajectory known before the run (``inputs``:
+        ``trajectory``), so that the first step does not spend a real-time tick on it. The
+        step that first sees that very message uses it, once; the node's behaviour is
+        otherwise unchanged."""
+        msg = inputs.get("trajectory")
+        if isinstance(msg, PlannedTrajectory):
+            self._prebuilt = (msg, self.make_controller(message_trajectory(msg)))
+
     def reset(self, t_ns: int) -> dict[str, Message]:
         self._traj_msg: PlannedTrajectory | None = None
         self.controller: Controller | None = None
@@ -232,7 +253,11 @@ class ControllerNode(Node):
         if isinstance(msg, PlannedTrajectory) and msg is not self._traj_msg:
             self._traj_msg = msg
             self.trajectory = message_trajectory(msg)
-            self.controller = self.make_controller(self.trajectory)
+            pre = getattr(self, "_prebuilt", None)
+            if pre is not None and pre[0] is msg:
+                self.controller, self._prebuilt = pre[1], None
+            else:
+                self.controller = self.make_controller(self.trajectory)
         est = inputs.get("estimate")
         if self.controller is None or self.trajectory is None or not isinstance(
             est, StateEstimate

@@ -299,6 +299,7 @@ class McapLog:
                                   PROFILE, f"flatfloor {flatfloor.__version__}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._channel_schema: dict[int, int] = {}
         self._seq: dict[int, int] = {}
         self._last_flush = time.monotonic()
         self.closed = False
@@ -316,6 +317,7 @@ class McapLog:
             cid = len(self._channels) + 1
             self._writer.register_channel(cid, sid, topic, rt.MESSAGE_ENCODING)
             self._channels[topic] = cid
+            self._channel_schema[cid] = sid
             self._seq[cid] = 0
         return cid
 
@@ -338,6 +340,14 @@ class McapLog:
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A metadata record (string keys and values)."""
         self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
+    def counts(self) -> dict[str, tuple[str, int]]:
+        """What was logged: topic → (ROS 2 type, messages)."""
+        types = {sid: name for name, sid in self._schemas.items()}
+        out = {}
+        for topic, cid in sorted(self._channels.items()):
+            out[topic] = (types[self._channel_schema[cid]], self._seq[cid])
+        return out
 
     def maybe_flush(self) -> None:
         """Write out the chunk in progress if the last flush is older than
@@ -571,6 +581,9 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
     from mcap.stream_reader import StreamReader
 
     path = Path(path)
+    if path.is_dir():
+        hint = f" (did you mean {path / 'log.mcap'}?)" if (path / "log.mcap").is_file() else ""
+        raise LogError(f"{path}: a folder, not an MCAP log{hint}")
     if not path.is_file():
         raise LogError(f"{path}: no such file")
     wanted = set(topics) if topics is not None else None

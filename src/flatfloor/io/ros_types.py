@@ -352,12 +352,24 @@ def _estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], li
 # ----------------------------------------------------------------------------- encode
 
 
+_PS_HEAD = struct.Struct(_PLATFORM_STATE.format[: -len(f"{7 + 36 + 6 + 36}d7d")] + "7d")
+_PS_ZEROS = bytes(36 * 8)
+_D6 = struct.Struct("<6d")
+_D7 = struct.Struct("<7d")
+
+
 def _enc_platform_state(m: PlatformState) -> bytes:
-    x = m.x.tolist()
-    return _PLATFORM_STATE.pack(
-        _ENCAPSULATION, *_stamp(m.stamp_ns), _NW, _W, _NB, _B,
-        *_odometry_values(x, _ZERO36, _ZERO36), *x,
-    )
+    # the truth's covariances are zero: packed once (this runs every tick)
+    px, py, th, vx, vy, om, ww = m.x.tolist()
+    c, s = math.cos(th), math.sin(th)
+    return b"".join((
+        _PS_HEAD.pack(_ENCAPSULATION, *_stamp(m.stamp_ns), _NW, _W, _NB, _B,
+                      px, py, 0.0, 0.0, 0.0, math.sin(0.5 * th), math.cos(0.5 * th)),
+        _PS_ZEROS,
+        _D6.pack(c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0, 0.0, om),
+        _PS_ZEROS,
+        _D7.pack(px, py, th, vx, vy, om, ww),
+    ))
 
 
 def _enc_state_estimate(m: StateEstimate) -> bytes:

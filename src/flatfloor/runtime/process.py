@@ -153,10 +153,8 @@ class _Children:
         self._logs.append(log)
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
-        # one node per process: BLAS and numba thread pools would only compete for the cores
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                    "NUMBA_NUM_THREADS"):
-            env.setdefault(var, "1")
+        # BLAS thread pools are left as the supervisor's: their size changes the last bits of
+        # LAPACK results (the LQR gains), and the run must be the in-process run bit for bit
         self.procs[role] = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT,
             start_new_session=True, env=env,

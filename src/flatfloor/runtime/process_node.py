@@ -42,6 +42,7 @@ from flatfloor.runtime.messages import Message, PlannedTrajectory
 from flatfloor.runtime.node import NS_PER_S, Executor, Node
 from flatfloor.runtime.zenoh_transport import (
     MESSAGE_TYPES,
+    Deadlines,
     NodeHost,
     NodeLost,
     RemoteNode,
@@ -57,6 +58,7 @@ from flatfloor.runtime.zenoh_transport import (
     pack_tick_record,
     topic_key,
     unpack_json,
+    warm_up,
 )
 
 if TYPE_CHECKING:
@@ -200,6 +202,7 @@ def serve_role(
         session, [node], namespace=namespace, lockstep=lockstep,
         n_thrusters=setup.model.n_thrusters, given=given, stamp_offset_ns=stamp_offset_ns,
     )
+    host.warm_up()
     try:
         if lockstep:
             host.declare_lockstep()
@@ -326,6 +329,7 @@ def run_simulator_lockstep(
         p.topic: TopicWriter(session, p.topic, p.type, namespace=namespace)
         for node in local.values() for p in node.outputs.values()
     }
+    warm_up(list(local.values()))
     ex = Executor()
     for name in TRACKING_NODES:
         if name in local:
@@ -335,8 +339,7 @@ def run_simulator_lockstep(
 
     failure: str | None = None
     status = 0
-    ticks = 0
-    sim_misses = 0
+    own = Deadlines()  # the simulator's own part of each tick: plant, sensors, recorder
     sent: dict[str, Message] = {}
     ticks_pub = session.declare_publisher(
         topic_key(TICKS_KEY, namespace), congestion_control=zenoh.CongestionControl.BLOCK
@@ -371,11 +374,13 @@ def run_simulator_lockstep(
                 if wait > 0:
                     time.sleep(wait)
                 clock.deadline = wall0 + (ex.t_ns + base) / NS_PER_S
+            t_tick = time.monotonic()
+            clock.remote_s = 0.0
             ex.step()
             send(ex.t_ns - base)
-            ticks += 1
-            if clock.deadline is not None and time.monotonic() > clock.deadline:
-                sim_misses += 1
+            now = time.monotonic()
+            own.record(now - t_tick - clock.remote_s,
+                       now - clock.deadline if clock.deadline is not None else 0.0)
             if plant.left_floor:
                 break
             now = time.monotonic()
@@ -397,11 +402,11 @@ def run_simulator_lockstep(
     observer_events = (reports.get("observer") or {}).get("events", [])
     result = recorder.result()
     deadlines = {name: node.deadlines.as_dict() for name, node in remote.items()}
-    deadlines["simulator"] = {"steps": ticks, "misses": sim_misses}
+    deadlines["simulator"] = own.as_dict()
     info = {
         "failure": failure,
         "t_reached_s": ex.t_ns / NS_PER_S,
-        "ticks": ticks,
+        "ticks": own.steps,
         "run_wall_s": wall_run,
         "realtime": rt.realtime,
         "plan_time_s": plan_time,
@@ -459,10 +464,13 @@ def run_simulator_wallclock(
 
 
 def summarize_deadlines(deadlines: Mapping[str, Mapping[str, Any]]) -> str:
-    """``observer 0/600, controller 1/600, …`` (misses / steps)."""
-    return ", ".join(
-        f"{name} {d.get('misses', 0)}/{d.get('steps', 0)}" for name, d in deadlines.items()
-    )
+    """``observer 0/600 (longest 2.1 ms), …``: misses / steps, and the longest step."""
+    parts = []
+    for name, d in deadlines.items():
+        worst = d.get("worst_step_s")
+        longest = f" (longest {1e3 * worst:.1f} ms)" if worst else ""
+        parts.append(f"{name} {d.get('misses', 0)}/{d.get('steps', 0)}{longest}")
+    return ", ".join(parts)
 
 
 def epoch_offset(start_time: float | None) -> int:

@@ -452,6 +452,28 @@ class Deadlines:
                 "worst_step_s": self.worst_step_s, "mean_step_s": mean}
 
 
+def warm_up(nodes: list[Node], given: Mapping[str, Message] | None = None) -> None:
+    """Prepare each node for its first step, so that what it compiles or loads on first use
+    (numba kernels) or builds from what is known before the run (the controller of the
+    trajectory) is ready before a real-time run's clock starts: the node's own
+    ``warm_up(inputs)`` if it has one, else a step of a copy of it with no inputs. The nodes'
+    behaviour is unchanged."""
+    import copy
+
+    inputs = dict(given or {})
+    for node in nodes:
+        try:
+            own = getattr(node, "warm_up", None)
+            if callable(own):
+                own({p: inputs.get(p) for p in node.inputs})
+                continue
+            twin = copy.deepcopy(node)
+            twin.reset(0)
+            twin.step(0, {p: inputs.get(p) for p in twin.inputs})
+        except Exception:  # a warm-up only: the run reports real errors
+            continue
+
+
 class NodeHost:
     """Runs one node (or, on the wall clock, a group of nodes) in this process, its ports
     wired to Zenoh topics.
@@ -514,6 +536,10 @@ class NodeHost:
     def node(self) -> Node:
         return self.nodes[0]
 
+    def warm_up(self) -> None:
+        """Prepare the nodes for their first step (:func:`warm_up`)."""
+        warm_up(self.nodes, self.given)
+
     def describe(self) -> dict[str, Any]:
         """The node's name, period and ports (what a :class:`RemoteNode` is built from)."""
         n = self.node
@@ -547,11 +573,23 @@ class NodeHost:
     # ------------------------------------------------------------------ lock-step
 
     def declare_lockstep(self) -> None:
-        """Declare the node's control queryable (``_flatfloor/<node>/*``: ``describe`` and
-        ``tick``): from now on the simulator can find it."""
-        key = control_key(self.node.name, "*", self.namespace)
-        self._control = self.session.declare_queryable(key)
+        """Declare the node's control queryables, ``_flatfloor/<node>/describe`` (answered at
+        once, from Zenoh's thread) and ``_flatfloor/<node>/tick`` (answered by
+        :meth:`serve_lockstep`): from now on the simulator can find the node."""
+        import zenoh
+
+        name = self.node.name
+        description = pack_json(self.describe())
+
+        def describe(query: Any) -> None:
+            query.reply(query.key_expr, description)
+            query.drop()
+
+        self._control = self.session.declare_queryable(control_key(name, "tick", self.namespace))
         self._queryables.append(self._control)
+        self._queryables.append(self.session.declare_queryable(
+            control_key(name, "describe", self.namespace), zenoh.handlers.Callback(describe)
+        ))
 
     def _inputs(self, manifest: Mapping[str, int], timeout_s: float) -> dict[str, Message | None]:
         node = self.node
@@ -596,14 +634,8 @@ class NodeHost:
         answered with the error, then the error is raised here too."""
         if not self._queryables:
             self.declare_lockstep()
-        describe = pack_json(self.describe())
         while True:
             query = self._control.recv()
-            verb = str(query.key_expr).rsplit("/", 1)[-1]
-            if verb == "describe":
-                query.reply(query.key_expr, describe)
-                query.drop()
-                continue
             try:
                 request = unpack_json(query.payload) if query.payload is not None else {}
                 reply = self.handle(request, timeout_s)
@@ -611,7 +643,7 @@ class NodeHost:
                 query.reply_err(pack_json({"error": f"{type(e).__name__}: {e}"}))
                 query.drop()
                 raise
-            query.reply(query.key_expr, pack_json(reply))
+            query.reply(query.key_expr, pack_json(reply), express=True)
             query.drop()
             if request.get("op") == "finish":
                 return
@@ -676,10 +708,11 @@ class NodeHost:
 
 @dataclass
 class TickClock:
-    """The simulator's wall-clock deadline of the tick in progress (monotonic seconds), or
-    None when it runs as fast as it can."""
+    """The tick in progress: its wall-clock deadline (monotonic seconds; None when the run
+    goes as fast as it can) and the time spent waiting for remote nodes in it [s]."""
 
     deadline: float | None = None
+    remote_s: float = 0.0
 
 
 @dataclass
@@ -743,7 +776,8 @@ class RemoteNode(Node):
         answer."""
         timeout = self.timeout_s if timeout_s is None else timeout_s
         t0 = time.monotonic()
-        replies = self.session.get(self.key, payload=pack_json(request), timeout=timeout)
+        replies = self.session.get(self.key, payload=pack_json(request), timeout=timeout,
+                                   express=True)
         got: dict[str, Any] | None = None
         for reply in replies:
             if reply.ok is not None:
@@ -786,6 +820,7 @@ class RemoteNode(Node):
         now = time.monotonic()
         late = now - self.clock.deadline if self.clock.deadline is not None else 0.0
         self.deadlines.record(now - t0, late)
+        self.clock.remote_s += now - t0
         return out
 
     def finish(self, timeout_s: float = 2.0) -> dict[str, Any]:
