@@ -38,3 +38,19 @@ def test_sigkilled_run_leaves_a_readable_partial_log(tmp_path, capsys):
     metrics = json.loads((report / "metrics.json").read_text())
     assert 10.0 < metrics["duration_s"] < 20 * 200.0
     assert metrics["e_xy_m"] < 0.02
+
+
+def test_repeated_laps_log_every_tick(tmp_path):
+    from flatfloor.io.mcap_log import read_log
+
+    out = tmp_path / "laps"
+    assert main(["run", "circle", "--floor", "flat", "--quiet", "--out", str(out),
+                 "--set", "scenario.states=6", "--set", "scenario.laps=4"]) == 0
+    log = read_log(out / "log.mcap", topics=["/truth/state"])
+    assert log.complete
+    stamps = [m.stamp_ns for m in log.topics["/truth/state"].messages]
+    ticks = {k * 100_000_000 for k in range(4 * 6 * 50 + 1)}  # 4 laps of 30 s at 10 Hz
+    assert ticks <= set(stamps)
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["duration_s"] == 120.0 and metrics["e_xy_m"] < 0.01
