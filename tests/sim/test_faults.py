@@ -82,6 +82,12 @@ def test_run_survives_every_fault_and_lists_them(tmp_path):
     for expected in ("mocap: dropout", "mocap: NaN", "mocap: outlier", "plant: thruster 2 failed",
                      "mocap: latency spike", "observer: measurement rejected"):
         assert any(t.startswith(expected) for t in text), (expected, text)
+    # the report lists each fault, from the run and from its log
+    out = tmp_path / "run"
+    assert "thruster 2 failed" in (out / "report.html").read_text()
+    assert main(["report", str(out / "log.mcap"), "--out", str(tmp_path / "rep")]) == 0
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "outlier of 1 m" in page and "thruster 2 failed" in page
     # degraded, but still tracking at the centimetre level
     assert faulty["e_xy_m"] < max(4 * nominal["e_xy_m"], 0.02)
     assert faulty["e_theta_deg"] < 5.0

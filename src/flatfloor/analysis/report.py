@@ -20,7 +20,7 @@ import html
 import io
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -333,6 +333,9 @@ def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
     info["truth"] = extra["truth_from"]
     if not log.complete:
         info["note"] = "the log ends without its summary: the run that wrote it did not finish"
+    events = log.metadata.get("flatfloor.events", {}).get("json")
+    if events:
+        result.meta["events"] = json.loads(events)
     topics = {t: (td.type_name, len(td.messages)) for t, td in sorted(log.topics.items())}
     topics.update({t: (ty, 0) for t, ty in log.other_topics.items()})
     return ReportRun(label or Path(path).parent.name or Path(path).stem, result, metrics,
@@ -624,6 +627,21 @@ def _json_for_script(data: Any) -> str:
     return text.replace("</", "<\\/")
 
 
+def events_html(events: Sequence[Mapping[str, Any]] | None) -> str:
+    """The run's faults and other events (``events.json``) as a table, or nothing."""
+    if not events:
+        return ""
+    rows = "".join(
+        f"<tr><td>{float(e['t']):.1f}</td><td>{html.escape(str(e['source']))}</td>"
+        f"<td>{html.escape(str(e['event']))}"
+        + (f" (×{e['count']} until {float(e['until']):.1f} s)" if e.get("count", 1) > 1 else "")
+        + "</td></tr>"
+        for e in events
+    )
+    return (f'<h4>faults and events</h4><table class="topics events"><tr><th>t [s]</th>'
+            f"<th>source</th><th>event</th></tr>{rows}</table>")
+
+
 def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
     """``report.html`` for one run, or several overlaid (figures must exist)."""
     first = runs[0]
@@ -659,7 +677,8 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
                        f"<th>messages</th></tr>{topics}</table>" if topics else "")
         info_rows.append(
             f'<div class="card"><h3 class="run{i}">{html.escape(run.label)}</h3>'
-            f'<table class="info">{cells}</table>{topics_html}'
+            f'<table class="info">{cells}</table>{events_html(run.result.meta.get("events"))}'
+            f"{topics_html}"
             f"<details{' open' if i == 0 else ''}><summary>configuration</summary>"
             f"<pre>{html.escape(_config_yaml(run.config))}</pre></details></div>")
     legend = ""

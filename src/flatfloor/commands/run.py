@@ -10,6 +10,7 @@ and the summary table off).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -142,6 +143,10 @@ def run_run(args: argparse.Namespace) -> int:
         from flatfloor.runtime.plugins import resolve_roles
 
         resolve_roles(cfg)
+    elif cfg.sim.runtime.type == "zenoh":
+        from flatfloor.errors import ConfigError
+
+        raise ConfigError("sim.runtime.type: coast has no control nodes; run it in one process")
     floor = load_floor(cfg.floor)
     quiet = bool(getattr(args, "quiet", False))
     live = None
@@ -201,12 +206,13 @@ def run_run(args: argparse.Namespace) -> int:
         progress.stop()
         if live is not None:
             live.close()
+    events = outcome.result.meta.get("events", [])
+    log.add_metadata("flatfloor.events", {"json": json.dumps(events)})
     log.close()
     partial.replace(out / LOG_NAME)
 
     write_timeseries(out / "timeseries.csv", outcome.result)
     write_json(out / "metrics.json", outcome.metrics)
-    events = outcome.result.meta.get("events", [])
     write_json(out / "events.json", events)
     from flatfloor.analysis.figures import save_figures
 
