@@ -24,6 +24,7 @@ from flatfloor.runtime.process_node import describe_remote
 from flatfloor.runtime.zenoh_transport import (
     ATTACHMENT_MAGIC,
     NodeHost,
+    NodeLost,
     RemoteNode,
     SeqBook,
     TopicReader,
@@ -132,6 +133,22 @@ def test_a_malformed_message_on_a_lockstep_topic_is_rejected_counted_and_not_fat
     assert report["topics"]["/controller/request"]["rejected"] == 2
 
 
+def test_a_node_that_stops_answering_or_is_gone_is_named(bus):
+    node_side, sim = bus(), bus()
+    desc = {"name": "observer", "period_ns": 100_000_000, "inputs": {}, "outputs": {}}
+    silent = node_side.declare_queryable("_flatfloor/observer/tick")  # never answered
+    time.sleep(0.3)
+    remote = RemoteNode(sim, desc, {}, SeqBook(), timeout_s=0.5)
+    with pytest.raises(NodeLost, match=r"^observer stopped answering at t = 0\.0 s"):
+        remote.step(0, {})
+    silent.undeclare()
+    time.sleep(0.2)
+    t0 = time.monotonic()
+    with pytest.raises(NodeLost, match=r"^observer is gone"):
+        remote.step(0, {})
+    assert time.monotonic() - t0 < 0.4
+
+
 def decode_type(name):
     from flatfloor.runtime.zenoh_transport import MESSAGE_TYPES
 
@@ -228,8 +245,10 @@ def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run
     assert last.startswith("flatfloor: error: controller died (killed by SIGKILL)"), err
     for child in children:  # every process of the run is gone
         assert not child.is_running() or child.status() == psutil.STATUS_ZOMBIE
-    with socket.socket() as s:  # the router's port is free again
+    with socket.socket() as s:  # nothing listens on the router's port any more
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # closed links in TIME_WAIT
         s.bind(("127.0.0.1", port))
+        s.listen()
     # what ran is kept
     m = json.loads((out / "metrics.json").read_text())
     rows = (out / "timeseries.csv").read_text().splitlines()

@@ -178,6 +178,8 @@ class ObserverNode(Node):
             lim = self.platform.wheel_torque_limit
             u[0] = min(max(wheel.torque, -lim), lim)
         pose = inputs.get("mocap")
+        if isinstance(pose, MocapPose) and pose.stamp_ns > t_ns:
+            pose = None  # stamped after this tick (another machine's clock): fuse it next tick
         enc = inputs.get("encoder")
         y, y_time = self._sync.pair(
             pose if isinstance(pose, MocapPose) else None,

@@ -150,9 +150,9 @@ def serve_planner(setup: TrackingSetup, session: Any, namespace: str) -> None:
 def _start_state(args_state: list[float] | None, traj: PlannedTrajectory | None) -> Any:
     from flatfloor.control.trajectory import Trajectory
 
-    if args_state is not None:  # a one-knot stand-in: only x[0] is used
-        x = np.asarray(args_state, dtype=float).reshape(1, 7)
-        return Trajectory(np.zeros(1), x, np.zeros((1, 1)), np.zeros((1, 7)))
+    if args_state is not None:  # a stand-in holding the state: only its x[0] is used
+        x = np.tile(np.asarray(args_state, dtype=float).reshape(1, 7), (2, 1))
+        return Trajectory(np.array([0.0, 1.0]), x, np.zeros((2, 1)), np.zeros((2, 7)))
     assert traj is not None
     from flatfloor.control.nodes import message_trajectory
 
@@ -392,11 +392,14 @@ def run_simulator_lockstep(
     except (Stop, KeyboardInterrupt) as e:
         failure, status = f"interrupted ({e or 'SIGINT'})", 130
     wall_run = time.monotonic() - wall0
+    # what ran is written whatever comes next: a second signal must not cut that short
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     reports: dict[str, Any] = {}
     for name, node in remote.items():
         try:
-            reports[name] = node.finish(timeout_s=1.0 if failure else 5.0)
+            reports[name] = node.finish(timeout_s=0.5 if failure else 5.0)
         except NodeLost:
             reports[name] = None
     observer_events = (reports.get("observer") or {}).get("events", [])
@@ -453,6 +456,7 @@ def run_simulator_wallclock(
     # the plant steps last, as in the lock-step order
     host = NodeHost(session, list(local.values()), namespace=namespace, lockstep=False,
                     n_thrusters=setup.model.n_thrusters, stamp_offset_ns=stamp_offset_ns)
+    host.warm_up()
     try:
         try:
             host.serve_wallclock(duration_s)

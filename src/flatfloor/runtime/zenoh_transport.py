@@ -116,9 +116,10 @@ def open_session(
 
     try:
         return zenoh.open(session_config(mode, listen, connect))
-    except Exception as e:  # zenoh raises ZError with the reason
+    except Exception as e:  # zenoh raises ZError with the reason (and where in its source)
         where = ", ".join((*listen, *connect)) or "no endpoint"
-        raise TransportError(f"zenoh: cannot open a {mode} session on {where}: {e}") from None
+        why = str(e).split(" at /")[0].rstrip("!. ")
+        raise TransportError(f"zenoh: cannot open a {mode} session on {where}: {why}") from None
 
 
 def topic_key(topic: str, namespace: str = "") -> str:
@@ -151,11 +152,29 @@ def encode_message(msg: Message) -> bytes:
     return encode(msg)
 
 
+ALTERNATE_TYPES: dict[type[Message], tuple[str, ...]] = {
+    msgs.MocapPose: ("geometry_msgs/PoseStamped",),
+    msgs.PlatformState: ("nav_msgs/Odometry",),
+}
+"""Standard ROS 2 types also read as a message class (what a real system may publish)."""
+
+
 def decode_message(msg_type: type[Message], data: bytes) -> Message:
-    """A message of ``msg_type`` from CDR bytes (:func:`flatfloor.io.ros_types.decode`)."""
+    """A message of ``msg_type`` from CDR bytes (:func:`flatfloor.io.ros_types.decode`): its
+    own ROS 2 type, else one of :data:`ALTERNATE_TYPES`."""
     from flatfloor.io.ros_types import decode
 
-    msg = decode(msg_type, data)
+    try:
+        msg = decode(msg_type, data)
+    except Exception:
+        for name in ALTERNATE_TYPES.get(msg_type, ()):
+            try:
+                msg = decode(name, data)
+                break
+            except Exception:
+                continue
+        else:
+            raise
     if not isinstance(msg, msg_type):
         raise ValueError(f"decoded {type(msg).__name__}, expected {msg_type.__name__}")
     return msg
@@ -514,6 +533,7 @@ class NodeHost:
         self.readers: dict[str, TopicReader] = {}
         self.writers: dict[str, TopicWriter] = {}
         offset = 0 if lockstep else stamp_offset_ns
+        self.offset = offset
         for node in nodes:
             for port_name, port in node.inputs.items():
                 if port_name in self.given or port.topic in published:
@@ -665,29 +685,30 @@ class NodeHost:
         on_tick : called with the node time [ns] after each tick
         """
         base = math.gcd(*(n.period_ns for n in self.nodes))
+        # node time is the wall clock less the epoch of node time 0 (the stamp offset): nodes
+        # started apart share one clock; a node started late joins at the next tick
+        epoch_s = self.offset * 1e-9
+        now = time.time() - epoch_s
+        t_ns = max(0, math.ceil(now * 1e9 / base) * base)
         topics: dict[str, Message | None] = {t: None for t in self.readers}
         for node in self.nodes:
-            out = node.reset(0)
+            out = node.reset(t_ns)
             self._publish(out, node)
             for port, msg in out.items():
                 topics[node.outputs[port].topic] = msg
-        for topic, msg in self.given.items():
-            topics[f"given:{topic}"] = msg
-        t_ns = 0
-        start = time.monotonic()
-        end_ns = None if duration_s is None else int(round(duration_s * 1e9))
+        end_ns = None if duration_s is None else t_ns + int(round(duration_s * 1e9))
         while not should_stop() and (end_ns is None or t_ns < end_ns):
-            wait = start + t_ns * 1e-9 - time.monotonic()
+            wait = epoch_s + t_ns * 1e-9 - time.time()
             if wait > 0:
                 time.sleep(wait)
-            deadline = start + (t_ns + base) * 1e-9
+            deadline = epoch_s + (t_ns + base) * 1e-9
             for topic, reader in self.readers.items():
                 reader.poll()
                 topics[topic] = reader.latest
             for node in self.nodes:
                 if t_ns % node.period_ns:
                     continue
-                t0 = time.monotonic()
+                t0 = time.time()
                 inputs = {
                     p: self.given[p] if p in self.given else topics.get(port.topic)
                     for p, port in node.inputs.items()
@@ -696,7 +717,7 @@ class NodeHost:
                 self._publish(out, node)
                 for port, msg in out.items():
                     topics[node.outputs[port].topic] = msg
-                now = time.monotonic()
+                now = time.time()
                 self.deadlines[node.name].record(now - t0, now - deadline)
             if on_tick is not None:
                 on_tick(t_ns)
@@ -779,14 +800,20 @@ class RemoteNode(Node):
         replies = self.session.get(self.key, payload=pack_json(request), timeout=timeout,
                                    express=True)
         got: dict[str, Any] | None = None
+        error: str | None = None
         for reply in replies:
             if reply.ok is not None:
                 got = unpack_json(reply.ok.payload)
-            else:
-                err = unpack_json(reply.err.payload)
-                raise NodeLost(self.name, f"failed: {err.get('error', err)}")
+                continue
+            raw = bytes(reply.err.payload.to_bytes())
+            try:  # the node's own error report
+                error = str(json.loads(raw)["error"])
+            except (ValueError, KeyError, TypeError):  # Zenoh's (a timeout)
+                error = None
+        at = f" at t = {self.t_ns / 1e9:.1f} s"
+        if error is not None:
+            raise NodeLost(self.name, f"failed{at}: {error}")
         if got is None:
-            at = f" at t = {self.t_ns / 1e9:.1f} s"
             if time.monotonic() - t0 >= timeout - 0.05:
                 raise NodeLost(self.name, f"stopped answering{at} (no reply in {timeout:g} s)")
             raise NodeLost(self.name, f"is gone{at} (its process no longer answers)")
