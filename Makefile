@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/flatfloor run circle --floor default --out out/demo
-	@echo "demo outputs: out/demo (metrics.json, timeseries.csv, figures/)"
+	@echo "demo outputs in out/demo: open out/demo/report.html (metrics.json, timeseries.csv, log.mcap, figures/)"
 
 test: $(STAMP) chromium
 	$(BIN)/ruff check src tests benchmarks

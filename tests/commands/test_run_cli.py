@@ -117,3 +117,17 @@ def test_exit_status_through_the_installed_command(tmp_path):
         capture_output=True, text=True,
     )
     assert debug.returncode != 0 and "Traceback" in debug.stderr
+
+
+def test_help_imports_no_heavy_module():
+    """`flatfloor --help` stays fast: building the parser imports neither numpy nor pydantic."""
+    code = (
+        "import sys\n"
+        "from flatfloor.cli import build_parser\n"
+        "build_parser().format_help()\n"
+        "heavy = [m for m in ('numpy', 'pydantic', 'numba', 'casadi', 'matplotlib', 'zenoh')"
+        " if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import load_config
 
 ROLES = ("simulator", "planner", "observer", "controller", "modulator")
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
@@ -100,6 +99,8 @@ def run_node(args: argparse.Namespace) -> int:
         overrides.append(f"floor.map={args.floor}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
+    from flatfloor.io.config import load_config
+
     cfg = load_config(args.config or [], overrides)
     initial = _state(args.initial_state) if args.initial_state else None
     if args.duration is not None and not args.duration > 0:
