@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform as pyplatform
 import statistics
 import sys
 import tempfile
@@ -32,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine import describe_machine
 
 from flatfloor.control.planner import Planner, _guess
 from flatfloor.control.waypoints import circle_states
@@ -50,15 +49,7 @@ TURN = (np.array([-1.0, -1.0, 0, 0, 0, 0, 0]), np.array([1.0, 1.0, 2.0, 0, 0, 0,
 
 
 def machine() -> str:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"nproc {os.cpu_count()}, CPU {cpu}, Python {pyplatform.python_version()}"
+    return describe_machine()
 
 
 def _drake_version() -> str:

@@ -11,14 +11,13 @@ Run: `.venv/bin/python benchmarks/bench_plant.py`
 
 from __future__ import annotations
 
-import os
-import platform as pyplatform
 import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
+from machine import describe_machine
 
 from flatfloor.io.config import load_config
 from flatfloor.model.platform import Platform
@@ -39,15 +38,7 @@ def best_of(fn, repeat: int = 3) -> float:
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{os.cpu_count()} cores, {cpu}, Python {pyplatform.python_version()}"
+    return describe_machine()
 
 
 def bench_kernel() -> None:

@@ -14,12 +14,11 @@ Run: ``.venv/bin/python benchmarks/bench_runtime.py`` (about a minute and a half
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 
 import numpy as np
+from machine import describe_machine
 
 from flatfloor.io.config import load_config
 from flatfloor.io.outputs import timeseries_table
@@ -49,18 +48,9 @@ def zenoh(sets: list[str]) -> tuple[dict, np.ndarray, float, int, dict]:
 
 
 def machine() -> str:
-    cpu = "?"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     import zenoh as z
 
-    return (f"nproc {os.cpu_count()}, CPU \"{cpu}\", Python {platform.python_version()}, "
-            f"eclipse-zenoh {getattr(z, '__version__', '1.x')}")
+    return describe_machine(f"eclipse-zenoh {getattr(z, '__version__', '1.x')}")
 
 
 def main() -> None:

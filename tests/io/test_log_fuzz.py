@@ -7,7 +7,7 @@ from flatfloor.errors import FlatfloorError
 from flatfloor.io.mcap_log import read_log
 
 
-def test_fuzz_log_reader_with_a_fixed_budget(tmp_path):
+def test_fuzz_log_reader_with_a_fixed_budget(tmp_path, mutated):
     out = tmp_path / "run"
     assert main(["run", "coast", "--floor", "flat", "--quiet", "--out", str(out),
                  "--set", "scenario.duration=3"]) == 0
@@ -17,19 +17,7 @@ def test_fuzz_log_reader_with_a_fixed_budget(tmp_path):
     path = tmp_path / "fuzz.mcap"
     outcome = {"read": 0, "refused": 0}
     for _ in range(200):
-        data = bytearray(good)
-        for _ in range(int(rng.integers(1, 6))):
-            kind = int(rng.integers(3))
-            pos = int(rng.integers(len(data)))
-            if kind == 0:
-                data[pos] = int(rng.integers(256))
-            elif kind == 1:
-                del data[pos:]
-            else:
-                data[pos:pos] = bytes(rng.integers(0, 256, int(rng.integers(1, 32))).tolist())
-            if not data:
-                break
-        path.write_bytes(bytes(data))
+        path.write_bytes(mutated(good, rng))
         try:
             read_log(path)
             outcome["read"] += 1

@@ -90,7 +90,7 @@ def test_any_image_loads_or_is_a_one_line_error(tmp_path_factory, w, h, mode):
         assert w == h and ((w - 1) & (w - 2)) == 0 and np.isfinite(fm.height(0.0, 0.0))
 
 
-def test_fuzz_height_map_loader_with_a_fixed_budget(tmp_path):
+def test_fuzz_height_map_loader_with_a_fixed_budget(tmp_path, mutated):
     """Random byte mutations of a valid map: every one loads or fails with a FloorMapError."""
     buf = io.BytesIO()
     Image.fromarray(np.linspace(0, 60000, 33 * 33).reshape(33, 33).astype(np.uint16)).save(
@@ -101,19 +101,7 @@ def test_fuzz_height_map_loader_with_a_fixed_budget(tmp_path):
     path = tmp_path / "fuzz.png"
     outcomes = {"loaded": 0, "rejected": 0}
     for _ in range(300):
-        data = bytearray(good)
-        for _ in range(int(rng.integers(1, 8))):
-            kind = rng.integers(3)
-            pos = int(rng.integers(len(data)))
-            if kind == 0:
-                data[pos] = int(rng.integers(256))
-            elif kind == 1:
-                del data[pos:]
-            else:
-                data[pos:pos] = bytes(rng.integers(0, 256, int(rng.integers(1, 16))).tolist())
-            if not data:
-                break
-        path.write_bytes(bytes(data))
+        path.write_bytes(mutated(good, rng, max_edits=7))
         try:
             FloorMap.from_png(path, 9.0, 0.001)
             outcomes["loaded"] += 1
