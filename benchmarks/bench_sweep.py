@@ -63,7 +63,7 @@ def dask_round(campaign: Campaign, out: Path, workers: int) -> tuple[float, floa
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      host="127.0.0.1", dashboard_address=None) as cluster:
+                      host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
         t_cluster = time.perf_counter() - t0
         t0 = time.perf_counter()
         rep = run_campaign(campaign, out, backend=DaskBackend(cluster.scheduler_address),

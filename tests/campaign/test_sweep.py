@@ -100,7 +100,7 @@ def test_dask_cluster_gives_the_same_table(reference, tmp_path):
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+                      dashboard_address="127.0.0.1:0") as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         report = run_campaign(campaign(), tmp_path / "dask",
                               backend=DaskBackend(cluster.scheduler_address), figures=False)
