@@ -15,11 +15,11 @@ Usage: ``.venv/bin/python benchmarks/bench_report.py [--repeat N]``
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
+
+from machine import describe_machine
 
 
 def _best(fn, repeat: int) -> tuple[float, object]:
@@ -103,7 +103,7 @@ def main() -> None:
     t_report, _ = _best(report, max(2, args.repeat // 2))
     t_run = min(logged)
 
-    print(f"machine: nproc {os.cpu_count()}, {_cpu()}, Python {platform.python_version()}")
+    print(f"machine: {describe_machine()}")
     print()
     print("| measure (200 s circle, default floor) | value |")
     print("|---|---|")
@@ -146,16 +146,6 @@ def _hook_time(cfg, floor, period, path, repeat) -> float:
         spent[0] += time.process_time() - t0
         best = min(best, spent[0])
     return best
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 if __name__ == "__main__":

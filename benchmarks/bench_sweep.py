@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import tempfile
 import time
 from pathlib import Path
+
+from machine import describe_machine
 
 from flatfloor.campaign import (
     Campaign,
@@ -40,16 +41,6 @@ DISPERSE = ["plant.mass=normal(221.67,5)", "plant.thruster_force_scale=normal(1,
 
 def deterministic(path: Path) -> list[str]:
     return [line.rsplit(",", 2)[0] for line in path.read_text().splitlines()]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def local_round(campaign: Campaign, out: Path, workers: int) -> tuple[float, CampaignReport]:
@@ -101,9 +92,9 @@ def main() -> None:
         same = deterministic(Path(tmp) / "local" / "runs.csv") == \
             deterministic(Path(tmp) / "dask" / "runs.csv")
 
-    print(f"machine: nproc {os.cpu_count()}, {cpu_model()}, load average {load:.2f} at start, "
-          f"Python {platform.python_version()}; {args.runs} runs of the 200 s circle, default "
-          f"map, {args.workers} workers × 1 thread, {args.rounds} alternating rounds")
+    print(f"machine: {describe_machine()}, load average {load:.2f} at start; "
+          f"{args.runs} runs of the 200 s circle, default map, {args.workers} workers × 1 "
+          f"thread, {args.rounds} alternating rounds")
     print(f"Dask LocalCluster start-up: {min(cluster_start):.2f} s best (not counted below)")
     print("| backend | campaign wall time, best / each round [s] | runs per minute (best) "
           "| run wall time, median / min [s] | run CPU time, median / first [s] "

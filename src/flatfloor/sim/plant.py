@@ -82,7 +82,6 @@ class Plant(Node):
         self.period_ns = period_ns
         self.steps = period_ns // self.dt_ns
         self.valves = valves or ValveBank(platform.n_thrusters)
-        self.friction = wheel_friction
         p = platform
         self._kernel_args = (
             dt, p.mass, p.inertia, p.wheel_inertia, p.wrench_matrix, p.wheel_torque_limit,
