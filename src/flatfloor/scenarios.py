@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flatfloor.analysis.metrics import compute_metrics
+from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.result import SimResult
 from flatfloor.io.config import Config
 from flatfloor.model.platform import Platform
@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from flatfloor.control.trajectory import Trajectory
     from flatfloor.runtime.node import Node
     from flatfloor.runtime.plugins import RoleClasses
+    from flatfloor.runtime.recorder import RunStream
     from flatfloor.sim.floor import FloorMap
     from flatfloor.sim.plant import PlantStats
 
@@ -137,9 +138,10 @@ def _run(ex: Executor, until_ns: int, stop: Callable[[], bool],
     ex.run(until_ns, lambda t: on_tick(t - base, ex), stop=stop)
 
 
-def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None) -> RunOutcome:
+def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None,
+              stream: RunStream | None = None) -> RunOutcome:
     """Run the ``coast`` scenario in one process, lock-step (``on_tick``: see
-    :data:`TickHook`)."""
+    :data:`TickHook`; ``stream``: where the samples go, see :func:`run_stream`)."""
     from flatfloor.runtime.recorder import Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
@@ -154,7 +156,8 @@ def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None) -> 
     plant = Plant.from_config(cfg, floor, plant_period)
     duration_ns = seconds_to_ns(duration)
     n = duration_ns // out_period + 1
-    recorder = Recorder(out_period, n, plant.platform.n_thrusters)
+    stream = stream if stream is not None else run_stream("coast", cfg)
+    recorder = Recorder(out_period, n, plant.platform.n_thrusters, stream=stream)
 
     ex = Executor()
     for node in (mocap, encoder, recorder, plant):
@@ -163,14 +166,12 @@ def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None) -> 
     _run(ex, duration_ns + 1, lambda: plant.left_floor, on_tick)
 
     result = recorder.result()
-    result.x_ref[:] = ballistic_reference(np.array(cfg.scenario.initial_state), result.t)
     result.meta.update(
         scenario="coast", seed=cfg.seed, mocap_dropped=mocap.dropped,
         events=run_events(plant, mocap),
     )
-    metrics = compute_metrics(
-        result,
-        duration_s=min(duration, float(result.t[-1])),
+    metrics = stream.metrics.metrics(
+        duration_s=min(duration, stream.metrics.t_last),
         valve_open_s=plant.stats.valve_open_s,
         impulse_Ns=plant.stats.impulse_Ns,
         wheel_saturated_s=plant.stats.wheel_saturated_s,
@@ -178,6 +179,19 @@ def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None) -> 
         plan_time_s=0.0,
     )
     return RunOutcome(result, metrics)
+
+
+def run_stream(name: str, cfg: Config, **kwargs: Any) -> RunStream:
+    """The :class:`~flatfloor.runtime.recorder.RunStream` of a scenario: its metrics' time
+    span and (``coast``) its reference; ``kwargs`` as ``RunStream`` takes them (``keep``,
+    ``timeseries``, ``consumers``). By default every sample is kept in memory."""
+    from flatfloor.runtime.recorder import RunStream
+
+    if name == "coast":
+        x0 = np.array(cfg.scenario.initial_state, dtype=float)
+        return RunStream(scenario_duration(name, cfg),
+                         reference=lambda t: ballistic_reference(x0, t), **kwargs)
+    return RunStream(tracking_setup(name, cfg).metrics_duration_s, **kwargs)
 
 
 def plan_mission(m: Mission, cfg: Config) -> tuple[Trajectory, float]:
@@ -280,13 +294,15 @@ def build_tracking_nodes(
     trajectory: Trajectory | None = None,
     floor: FloorMap | None = None,
     only: tuple[str, ...] = TRACKING_NODES,
+    stream: RunStream | None = None,
 ) -> dict[str, Node]:
     """Build the nodes of a tracking run (all of them, or those named in ``only``), in the
     order of :data:`TRACKING_NODES`.
 
     Both runtimes build their nodes here: the in-process one all of them, each process of the
     Zenoh runtime its own. ``trajectory`` (the plan) is needed by the planner, the observer
-    (its initial estimate) and the plant (its start); ``floor`` by the plant.
+    (its initial estimate) and the plant (its start); ``floor`` by the plant; ``stream``
+    (where the recorder's samples go; default: all kept in memory) by the recorder.
     """
     from flatfloor.control.allocation import allocator_for
     from flatfloor.control.nodes import ControllerNode, ModulatorNode, ObserverNode, PlannerNode
@@ -331,7 +347,8 @@ def build_tracking_nodes(
             )
         elif name == "recorder":
             nodes[name] = Recorder(
-                period, setup.duration_ns // period + 1, model.n_thrusters, tuple(ALL_PORTS)
+                period, setup.duration_ns // period + 1, model.n_thrusters, tuple(ALL_PORTS),
+                stream=stream,
             )
         elif name == "plant":
             if floor is None:
@@ -354,13 +371,19 @@ def tracking_outcome(
     wall_time_s: float,
     plan_time_s: float,
     trajectory: Trajectory | None,
+    accumulated: MetricsAccumulator | None = None,
     **meta: Any,
 ) -> RunOutcome:
-    """The outcome of a tracking run (whole or cut short) from what its nodes recorded."""
+    """The outcome of a tracking run (whole or cut short) from what its nodes recorded
+    (``accumulated``: the metrics accumulated as the run went; default: from ``result``,
+    which must then hold every sample)."""
     result.meta.update(scenario=setup.name, seed=setup.cfg.seed, **meta)
-    duration = min(setup.metrics_duration_s, float(result.t[-1])) if len(result.t) else 0.0
-    metrics = compute_metrics(
-        result,
+    if accumulated is None:
+        accumulated = MetricsAccumulator(setup.metrics_duration_s)
+        accumulated.add(result)
+    duration = (min(setup.metrics_duration_s, accumulated.t_last)
+                if accumulated.n_samples else 0.0)
+    metrics = accumulated.metrics(
         duration_s=duration,
         valve_open_s=plant_stats.valve_open_s,
         impulse_Ns=plant_stats.impulse_Ns,
@@ -373,10 +396,11 @@ def tracking_outcome(
 
 
 def run_tracking(
-    name: str, cfg: Config, floor: FloorMap, on_tick: TickHook | None = None
+    name: str, cfg: Config, floor: FloorMap, on_tick: TickHook | None = None,
+    stream: RunStream | None = None,
 ) -> RunOutcome:
     """Plan and track a scenario in one process, lock-step (``on_tick``: see
-    :data:`TickHook`)."""
+    :data:`TickHook`; ``stream``: where the samples go, see :func:`run_stream`)."""
     from flatfloor.runtime.recorder import Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture
@@ -384,7 +408,8 @@ def run_tracking(
     wall0 = time.perf_counter()
     setup = tracking_setup(name, cfg)
     traj, plan_time = plan_mission(setup.mission, cfg)
-    nodes = build_tracking_nodes(setup, trajectory=traj, floor=floor)
+    stream = stream if stream is not None else run_stream(name, cfg)
+    nodes = build_tracking_nodes(setup, trajectory=traj, floor=floor, stream=stream)
     plant, mocap, recorder = nodes["plant"], nodes["mocap"], nodes["recorder"]
     assert isinstance(plant, Plant) and isinstance(mocap, MotionCapture)
     assert isinstance(recorder, Recorder)
@@ -398,7 +423,8 @@ def run_tracking(
     return tracking_outcome(
         setup, recorder.result(), plant.stats,
         wall_time_s=time.perf_counter() - wall0, plan_time_s=plan_time, trajectory=traj,
-        mocap_dropped=mocap.dropped, events=run_events(plant, mocap, nodes["observer"]),
+        accumulated=stream.metrics, mocap_dropped=mocap.dropped,
+        events=run_events(plant, mocap, nodes["observer"]),
     )
 
 
@@ -416,10 +442,12 @@ def check_start_on_floor(cfg: Config) -> None:
 
 
 def run_scenario(
-    name: str, cfg: Config, floor: FloorMap | None = None, on_tick: TickHook | None = None
+    name: str, cfg: Config, floor: FloorMap | None = None, on_tick: TickHook | None = None,
+    stream: RunStream | None = None,
 ) -> RunOutcome:
     """Run a scenario by name (``floor`` defaults to the one ``cfg.floor`` names;
-    ``on_tick``: see :data:`TickHook`)."""
+    ``on_tick``: see :data:`TickHook`; ``stream``: where the samples go, see
+    :func:`run_stream` — a multi-process run keeps every sample and ignores it)."""
     from flatfloor.sim.floor import load_floor
 
     check_start_on_floor(cfg)
@@ -429,5 +457,5 @@ def run_scenario(
         return run_zenoh(name, cfg, on_tick=on_tick)
     floor = load_floor(cfg.floor) if floor is None else floor
     if name == "coast":
-        return run_coast(cfg, floor, on_tick)
-    return run_tracking(name, cfg, floor, on_tick)
+        return run_coast(cfg, floor, on_tick, stream)
+    return run_tracking(name, cfg, floor, on_tick, stream)

@@ -12,6 +12,8 @@ import numpy as np
 from flatfloor.analysis.result import SimResult
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -151,34 +153,52 @@ def plot_errors(result: SimResult, fig: Figure | None = None) -> Figure:
 
 
 def plot_thrusters(result: SimResult, ax: Axes | None = None) -> Axes:
-    """Raster of the valve commands: one row per thruster, a bar while it is commanded open."""
+    """Raster of the valve commands: one row per thruster, a bar while it is commanded open.
+    A thinned run (long runs, see :func:`decimated`) has the fraction of each sample's
+    window the valve was open; the bar's height shows it (the duty cycle)."""
     ax = _axes(ax, (8, 3.5))
     n = result.n_thrusters
     h = np.median(np.diff(result.t)) if len(result.t) > 1 else 0.1
+    duty = np.clip(result.u[:, 1:], 0.0, 1.0)
+    binary = bool(np.all((duty == 0.0) | (duty == 1.0)))
     for i in range(n):
-        on = np.concatenate(([False], result.u[:, 1 + i] > 0.5, [False]))
-        edges = np.flatnonzero(np.diff(on.astype(np.int8)))
-        starts, ends = edges[::2], edges[1::2]  # runs of consecutive open ticks
-        bars = [(result.t[a], (b - a) * h) for a, b in zip(starts, ends, strict=True)]
-        ax.broken_barh(bars, (i - 0.4, 0.8), facecolors=f"C{i % 10}")
+        if binary:
+            on = np.concatenate(([False], duty[:, i] > 0.5, [False]))
+            edges = np.flatnonzero(np.diff(on.astype(np.int8)))
+            starts, ends = edges[::2], edges[1::2]  # runs of consecutive open ticks
+            bars = [(result.t[a], (b - a) * h) for a, b in zip(starts, ends, strict=True)]
+            ax.broken_barh(bars, (i - 0.4, 0.8), facecolors=f"C{i % 10}")
+        else:
+            t = np.append(result.t, result.t[-1] + h)
+            top = np.append(duty[:, i], duty[-1, i])
+            ax.fill_between(t, i - 0.4, i - 0.4 + 0.8 * top, step="post", color=f"C{i % 10}",
+                            linewidth=0)
     ax.set_yticks(range(n), [f"f{i}" for i in range(n)])
     ax.set_ylim(-0.6, n - 0.4)
     ax.set_xlim(result.t[0], result.t[-1] + h)
     ax.set_xlabel("t [s]")
-    ax.set_title("thruster firings")
+    ax.set_title("thruster firings" if binary else
+                 f"thruster duty cycle (fraction open per {h:.3g} s)")
     ax.grid(True, axis="x", alpha=0.3)
     return ax
 
 
-def decimated(result: SimResult, max_points: int = 5000) -> SimResult:
-    """Every k-th sample, so that no line has more than ``max_points`` points (long runs: a
-    figure cannot show more, and matplotlib's memory grows with the points)."""
-    k = -(-len(result.t) // max_points)
+def decimated(result: SimResult, max_points: int = 2048) -> SimResult:
+    """At most ``max_points`` samples: every k-th, each standing for the k from it — its
+    states and wheel torque those of the sample, its valves the fraction of the k they were
+    open (a firing anywhere in the k shows). A figure 880 pixels wide cannot show more, and
+    matplotlib's memory grows with the points."""
+    n = len(result.t)
+    k = -(-n // max_points)
     if k <= 1:
         return result
     sel = slice(None, None, k)
+    starts = np.arange(0, n, k)
+    u = result.u[sel].copy()
+    u[:, 1:] = np.add.reduceat(result.u[:, 1:], starts, axis=0) / np.diff(starts, append=n)[
+        :, None]
     return SimResult(result.t[sel], result.x[sel], result.x_ref[sel], result.x_est[sel],
-                     result.y[sel], result.u[sel], result.meta)
+                     result.y[sel], u, result.meta)
 
 
 def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = None
@@ -192,20 +212,23 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
     matplotlib.use("Agg")
     out_dir.mkdir(parents=True, exist_ok=True)
     lines = decimated(result)
-    figs: dict[str, Figure] = {
-        "ground_track": plot_ground_track(lines).figure,
-        "coordinates": plot_coordinates(lines),
-        "velocities": plot_velocities(lines),
-        "wheel": plot_wheel(lines, speed_limit=speed_limit),
-        "errors": plot_errors(lines),
-        "thrusters": plot_thrusters(result).figure,
+    plots: dict[str, Callable[[], Figure]] = {
+        "ground_track": lambda: plot_ground_track(lines).figure,
+        "coordinates": lambda: plot_coordinates(lines),
+        "velocities": lambda: plot_velocities(lines),
+        "wheel": lambda: plot_wheel(lines, speed_limit=speed_limit),
+        "errors": lambda: plot_errors(lines),
+        "thrusters": lambda: plot_thrusters(lines).figure,
     }
     paths = []
-    for name, fig in figs.items():
+    for name, plot in plots.items():  # one at a time: a figure is freed once it is saved
+        fig = plot()
         path = out_dir / f"{name}.png"
         fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".png")
         os.close(fd)
         fig.savefig(tmp, dpi=110)
         os.replace(tmp, path)
         paths.append(path)
+        fig.clear()
+        del fig
     return paths

@@ -1,4 +1,10 @@
-"""Tracking metrics as the paper's Table 2 (DESIGN §6)."""
+"""Tracking metrics as the paper's Table 2 (DESIGN §6).
+
+The metrics are accumulated as the run goes (:class:`MetricsAccumulator`), block by block,
+so a run of hours needs no more memory than a run of minutes. Sums are taken over fixed
+chunks of :data:`CHUNK_ROWS` samples counted from the start of the run, whatever the blocks
+the samples arrive in: a run's metrics and those rebuilt from its log agree bit for bit.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from flatfloor.analysis.result import SimResult
 from flatfloor.model.se2 import wrap
@@ -25,36 +32,134 @@ METRIC_KEYS = (
     "plan_time_s",
 )
 
+ERROR_KEYS = ("e_x_m", "e_y_m", "e_xy_m", "e_theta_deg", "max_e_xy_m")
+
+CHUNK_ROWS = 4096
+"""Samples per partial sum (counted from the first sample of the run)."""
+
 
 def _none_if_nan(v: float) -> float | None:
     return None if not math.isfinite(v) else float(v)
 
 
+class MetricsAccumulator:
+    """Mean absolute tracking errors, the largest position error and the valve openings of
+    a run, fed block by block with :meth:`add`.
+
+    Parameters
+    ----------
+    t_end : errors count the samples with t ≤ ``t_end`` [s] (the planned duration) that
+        have a reference; None: every sample with a reference
+    """
+
+    def __init__(self, t_end: float | None = None) -> None:
+        self.t_end = t_end
+        self._pending: list[NDArray[np.float64]] = []  # per-sample |e_x|, |e_y|, e_xy, |e_θ|
+        self._n_pending = 0
+        self._sums = np.zeros(4)
+        self._count = 0
+        self._max_exy = -math.inf
+        self._any_nan = False
+        self._prev_on: NDArray[np.bool_] | None = None
+        self._rises = 0
+        self.n_samples = 0
+        self.t_last = math.nan  # time of the last sample [s]
+
+    def add(self, block: SimResult) -> None:
+        """Account for the samples of ``block`` (the next ones of the run, in order)."""
+        n = len(block.t)
+        if n == 0:
+            return
+        self.n_samples += n
+        self.t_last = float(block.t[-1])
+        on = block.u[:, 1:] > 0.5
+        prev = np.zeros(on.shape[1], dtype=bool) if self._prev_on is None else self._prev_on
+        self._rises += int(np.count_nonzero(on[0] & ~prev))
+        self._rises += int(np.count_nonzero(on[1:] & ~on[:-1]))
+        self._prev_on = on[-1].copy()
+
+        sel = np.all(np.isfinite(block.x_ref[:, :3]), axis=1)
+        if self.t_end is not None:
+            sel &= block.t <= self.t_end + 1e-9
+        d = block.x[sel, :3] - block.x_ref[sel, :3]
+        if len(d) == 0:
+            return
+        e = np.column_stack((np.abs(d[:, 0]), np.abs(d[:, 1]), np.hypot(d[:, 0], d[:, 1]),
+                             np.abs(wrap(d[:, 2]))))
+        mx = float(np.max(e[:, 2]))
+        if math.isnan(mx):
+            self._any_nan = True
+        else:
+            self._max_exy = max(self._max_exy, mx)
+        self._pending.append(e)
+        self._n_pending += len(e)
+        self._count += len(e)
+        if self._n_pending >= CHUNK_ROWS:
+            rows = np.concatenate(self._pending)
+            full = len(rows) - len(rows) % CHUNK_ROWS
+            for i in range(0, full, CHUNK_ROWS):
+                self._sums += np.sum(rows[i:i + CHUNK_ROWS], axis=0)
+            self._pending = [rows[full:].copy()] if full < len(rows) else []
+            self._n_pending = len(rows) - full
+
+    @property
+    def firings(self) -> int:
+        """Valve openings commanded so far (rising edges over all thrusters)."""
+        return self._rises
+
+    def errors(self) -> dict[str, float | None]:
+        """The mean absolute errors e_x, e_y, e_xy [m], e_θ [°] and the largest e_xy [m]."""
+        if self._count == 0:
+            return {k: None for k in ERROR_KEYS}
+        sums = self._sums.copy()
+        if self._pending:
+            sums += np.sum(np.concatenate(self._pending), axis=0)
+        mean = sums / self._count
+        return {
+            "e_x_m": _none_if_nan(float(mean[0])),
+            "e_y_m": _none_if_nan(float(mean[1])),
+            "e_xy_m": _none_if_nan(float(mean[2])),
+            "e_theta_deg": _none_if_nan(float(np.degrees(mean[3]))),
+            "max_e_xy_m": None if self._any_nan else _none_if_nan(self._max_exy),
+        }
+
+    def metrics(
+        self,
+        *,
+        duration_s: float,
+        valve_open_s: float,
+        impulse_Ns: float,
+        wheel_saturated_s: float,
+        wall_time_s: float,
+        plan_time_s: float,
+    ) -> dict[str, Any]:
+        """The metrics of ``metrics.json`` (keys :data:`METRIC_KEYS`)."""
+        out: dict[str, Any] = dict(self.errors())
+        out.update(
+            firings_per_s=self.firings / duration_s if duration_s > 0 else 0.0,
+            valve_open_s=float(valve_open_s),
+            impulse_Ns=float(impulse_Ns),
+            wheel_saturated_s=float(wheel_saturated_s),
+            duration_s=float(duration_s),
+            wall_time_s=float(wall_time_s),
+            plan_time_s=float(plan_time_s),
+        )
+        return {k: out[k] for k in METRIC_KEYS}
+
+
 def tracking_errors(result: SimResult, t_end: float | None = None) -> dict[str, float | None]:
     """Mean absolute errors of the truth against the reference over the samples with
-    t ≤ ``t_end`` (the planned duration) that have a reference."""
-    t_end = result.t[-1] if t_end is None else t_end
-    sel = (result.t <= t_end + 1e-9) & np.all(np.isfinite(result.x_ref[:, :3]), axis=1)
-    if not np.any(sel):
-        return {k: None for k in ("e_x_m", "e_y_m", "e_xy_m", "e_theta_deg", "max_e_xy_m")}
-    d = result.x[sel, :3] - result.x_ref[sel, :3]
-    exy = np.hypot(d[:, 0], d[:, 1])
-    return {
-        "e_x_m": _none_if_nan(float(np.mean(np.abs(d[:, 0])))),
-        "e_y_m": _none_if_nan(float(np.mean(np.abs(d[:, 1])))),
-        "e_xy_m": _none_if_nan(float(np.mean(exy))),
-        "e_theta_deg": _none_if_nan(float(np.degrees(np.mean(np.abs(wrap(d[:, 2])))))),
-        "max_e_xy_m": _none_if_nan(float(np.max(exy))),
-    }
+    t ≤ ``t_end`` (the planned duration; default: the last sample) that have a reference."""
+    acc = MetricsAccumulator(t_end)
+    acc.add(result)
+    return acc.errors()
 
 
 def firings(result: SimResult) -> int:
     """Number of valve openings commanded (rising edges over all thrusters)."""
-    on = result.u[:, 1:] > 0.5
-    if len(on) == 0:
-        return 0
-    rises = np.count_nonzero(on[1:] & ~on[:-1]) + np.count_nonzero(on[0])
-    return int(rises)
+    acc = MetricsAccumulator()
+    acc.add(result)
+    return acc.firings
 
 
 def compute_metrics(
@@ -67,15 +172,10 @@ def compute_metrics(
     wall_time_s: float,
     plan_time_s: float,
 ) -> dict[str, Any]:
-    """The metrics of ``metrics.json`` (keys :data:`METRIC_KEYS`)."""
-    out: dict[str, Any] = dict(tracking_errors(result, duration_s))
-    out.update(
-        firings_per_s=firings(result) / duration_s if duration_s > 0 else 0.0,
-        valve_open_s=float(valve_open_s),
-        impulse_Ns=float(impulse_Ns),
-        wheel_saturated_s=float(wheel_saturated_s),
-        duration_s=float(duration_s),
-        wall_time_s=float(wall_time_s),
-        plan_time_s=float(plan_time_s),
-    )
-    return {k: out[k] for k in METRIC_KEYS}
+    """The metrics of ``metrics.json`` (keys :data:`METRIC_KEYS`) of a whole recorded run:
+    the same numbers as a :class:`MetricsAccumulator` fed the run block by block."""
+    acc = MetricsAccumulator(duration_s)
+    acc.add(result)
+    return acc.metrics(duration_s=duration_s, valve_open_s=valve_open_s,
+                       impulse_Ns=impulse_Ns, wheel_saturated_s=wheel_saturated_s,
+                       wall_time_s=wall_time_s, plan_time_s=plan_time_s)

@@ -532,7 +532,7 @@ def _replay_data(run: ReportRun) -> dict[str, Any]:
         a = np.round(np.asarray(a, dtype=float), digits)
         return [None if not math.isfinite(v) else float(v) for v in a]
 
-    on = r.u[:, 1:] > 0.5
+    on = r.u[:, 1:] > 0.0  # (a thinned run has the fraction of its window a valve was open)
     if step > 1:  # a firing anywhere in a frame's window shows in that frame
         on = np.array([on[i:i + step].any(axis=0) for i in k]).reshape(len(k), -1)
     else:

@@ -126,7 +126,13 @@ def run_run(args: argparse.Namespace) -> int:
     from flatfloor.io.outputs import prepare_out_dir, write_json, write_timeseries
     from flatfloor.runtime.node import period_from_rate
     from flatfloor.runtime.process import NodeFailure
-    from flatfloor.scenarios import check_start_on_floor, run_scenario, scenario_duration
+    from flatfloor.runtime.recorder import KEEP_SAMPLES
+    from flatfloor.scenarios import (
+        check_start_on_floor,
+        run_scenario,
+        run_stream,
+        scenario_duration,
+    )
     from flatfloor.sim.floor import load_floor
 
     overrides = list(args.set or [])
@@ -174,9 +180,16 @@ def run_run(args: argparse.Namespace) -> int:
 
     logger = TopicLogger([log] if live is None else [log, live],
                          period_from_rate(cfg.controller.rate), on_sample=on_sample)
+    # In one process the samples stream to timeseries.csv, the metrics and a bounded keeper
+    # as the run goes (memory does not grow with the run); a multi-process run hands over
+    # every sample at its end.
+    streamed = cfg.sim.runtime.type != "zenoh"
+    stream = run_stream(args.scenario, cfg, keep=KEEP_SAMPLES, timeseries=out / "timeseries.csv",
+                        consumers=[logger.log_reference])
     try:
-        outcome = run_scenario(args.scenario, cfg, floor, on_tick=logger)
-        logger.log_reference(outcome.result)
+        outcome = run_scenario(args.scenario, cfg, floor, on_tick=logger, stream=stream)
+        if not streamed:
+            logger.log_reference(outcome.result)
         logger.finish()
         m = outcome.metrics
         log.add_metadata("flatfloor.run", {
@@ -194,10 +207,12 @@ def run_run(args: argparse.Namespace) -> int:
             write_json(out / "events.json", e.outcome.result.meta.get("events", []))
         raise NodeFailure(f"{e}; what ran is in {out}", e.outcome, e.exit_status) from None
     except FlatfloorError:
+        stream.abort()
         log.close()
         partial.unlink(missing_ok=True)  # a bad input leaves nothing half-written
         raise
     except BaseException as e:
+        stream.abort()
         log.add_metadata("flatfloor.run", {"status": f"stopped ({type(e).__name__})"})
         log.close()
         print(f"flatfloor: the log of what ran is in {partial}", file=sys.stderr)
@@ -211,7 +226,10 @@ def run_run(args: argparse.Namespace) -> int:
     log.close()
     partial.replace(out / LOG_NAME)
 
-    write_timeseries(out / "timeseries.csv", outcome.result)
+    if streamed:
+        stream.close()
+    else:
+        write_timeseries(out / "timeseries.csv", outcome.result)
     write_json(out / "metrics.json", outcome.metrics)
     write_json(out / "events.json", events)
     from flatfloor.analysis.figures import save_figures

@@ -72,17 +72,53 @@ def timeseries_table(result: SimResult) -> np.ndarray:
     )
 
 
+class TimeseriesWriter:
+    """``timeseries.csv`` written block by block as the run goes, to a temporary name in the
+    same folder; :meth:`close` renames it into place, :meth:`abort` removes it.
+
+    One row per controller tick; values in SI units, ``repr``-exact floats. The bytes do not
+    depend on how the rows are split into blocks."""
+
+    def __init__(self, path: Path, n_thrusters: int) -> None:
+        self.path = Path(path)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
+                                   suffix=".tmp")
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
+        self._tmp = Path(tmp)
+        self._f: IO[str] | None = os.fdopen(fd, "w", newline="")
+        self._f.write(",".join(timeseries_columns(n_thrusters)) + "\n")
+
+    def add(self, block: SimResult) -> None:
+        """Append the rows of ``block``."""
+        assert self._f is not None, "the writer is closed"
+        rows = timeseries_table(block).tolist()
+        self._f.write("".join(",".join(map(repr, row)) + "\n" for row in rows))
+
+    def close(self) -> None:
+        """Finish the file and rename it to its name."""
+        if self._f is None:
+            return
+        self._f.close()
+        self._f = None
+        os.replace(self._tmp, self.path)
+
+    def abort(self) -> None:
+        """Drop the unfinished file."""
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+        self._tmp.unlink(missing_ok=True)
+
+
 def write_timeseries(path: Path, result: SimResult) -> None:
-    """One row per controller tick; values in SI units, ``repr``-exact floats."""
-    header = ",".join(timeseries_columns(result.n_thrusters))
-    table = timeseries_table(result)
-
-    def write(f: IO[str]) -> None:
-        f.write(header + "\n")
-        for row in table:
-            f.write(",".join(repr(float(v)) for v in row) + "\n")
-
-    atomic_write(path, write)
+    """``timeseries.csv`` of a whole recorded run (see :class:`TimeseriesWriter`)."""
+    w = TimeseriesWriter(path, result.n_thrusters)
+    try:
+        w.add(result)
+    except BaseException:
+        w.abort()
+        raise
+    w.close()
 
 
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
