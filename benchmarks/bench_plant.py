@@ -62,13 +62,15 @@ def bench_kernel() -> None:
             p.wheel_speed_limit, 0.0, 0.0, pads, *floor.kernel_args(),
         )
         kernel.advance(x0, u[:10], 0.001, *args)  # load the compiled kernel
-        t_nb = best_of(lambda a=args: kernel.advance(x0, u, 0.001, *a))
+        # best of 7: the kernel run is short (~30 ms) and the machine may be shared
+        t_nb = best_of(lambda a=args: kernel.advance(x0, u, 0.001, *a), 7)
         t_np = best_of(
             lambda f=floor, pp=pads: kernel.advance_reference(x0, u[:N_REF], 0.001, p, f, pp), 1
         ) * (steps / N_REF)
         print(
             f"  {name:12s} numba {SIM_S / t_nb:9.0f}x real time ({steps / t_nb / 1e6:.2f} M "
-            f"steps/s) | numpy reference {SIM_S / t_np:6.1f}x | numba/numpy {t_np / t_nb:6.0f}x"
+            f"steps/s, {t_nb / steps * 1e9:.0f} ns/step) | numpy reference "
+            f"{SIM_S / t_np:6.1f}x | numba/numpy {t_np / t_nb:6.0f}x"
         )
 
 

@@ -42,6 +42,11 @@ with the uniform cubic B-spline weights ``B_0..B_3``.
 :func:`floor_gradient_nb` (numba) evaluates exactly the same arithmetic as the numpy methods
 :meth:`FloorMap.height` / :meth:`FloorMap.gradient`; numba is imported only when it is first
 used (``floor_gradient_nb`` is made on first attribute access).
+
+The plant kernel (:mod:`flatfloor.sim.kernel`) evaluates the gradient another way, faster:
+from the power-basis polynomial of the point's cell (:func:`_cell_slope_poly`, located by
+:func:`_cell_locate`), cached while a pad stays in its cell. That is the same surface, equal
+to :meth:`FloorMap.gradient` to rounding (~1e-15 relative), with the same clamping outside.
 """
 
 from __future__ import annotations
@@ -160,6 +165,163 @@ def _floor_gradient_py(
     wy, dwy = _cubic_weights(v - ky)
     h, hu, hv = _patch_sum(coeffs[ky : ky + 4, kx : kx + 4], wx, dwx, wy, dwy)
     return h, hu * sx, hv * sy
+
+
+# ---- the cell polynomial: a faster path for a point that stays in one cell -----------------
+#
+# Inside a cell the spline is a bicubic polynomial of the in-cell coordinates (t, s) ∈ [0, 1]²
+# (t along x, s along y). Its two partial derivatives, written in the power basis,
+#
+#     ∂h/∂u = Σ_{j=0..3} s^j (du_j0 + du_j1 t + du_j2 t²)
+#     ∂h/∂v = Σ_{i=0..3} t^i (dv_i0 + dv_i1 s + dv_i2 s²)
+#
+# cost 22 multiply-adds by Horner's rule, against ~70 operations and 16 scattered loads for
+# the B-spline sum. The plant kernel (flatfloor.sim.kernel) keeps them per pad while the pad
+# stays in its cell (a pad moves ~0.1 mm in a 1 ms step, a cell of the default map is 17.6 mm)
+# and rebuilds them when it leaves. It is the same function as FloorMap.gradient, equal to
+# rounding (~1e-15 relative), and the numbers at a point depend only on the point, not on what
+# was cached before.
+
+CELL_POLY_SIZE = 24
+"""Number of coefficients of one cell's polynomial in :func:`_cell_slope_poly`'s layout:
+``du_jm`` at ``3 j + m`` (j = 0..3 for ``s^j``, m = 0..2 for ``t^m``), then ``dv_im`` at
+``12 + 3 i + m`` (i for ``t^i``, m for ``s^m``). Stored coefficient-major, ``poly[k, contact]``,
+so that one coefficient of several contacts is contiguous (the kernel reads 4 at a time)."""
+
+
+def _cell_locate(u: float, n: int) -> tuple[float, int, float]:
+    """In-cell coordinate, cell index and in-map mask of a grid coordinate along one axis.
+
+    ``u = (a − a0)·inv_d`` is the grid coordinate of the world coordinate ``a`` [m] (``a0``
+    [m] the position of grid point 0, ``inv_d`` [1/m] 1 / spacing); ``n`` ≥ 2 grid points.
+    Same clamping as :func:`_floor_gradient_py`: ``u`` is clamped to ``[0, n − 1]``, the cell
+    is ``k = min(⌊u⌋, n − 2)``, and the mask is 1.0 inside and 0.0 where ``u`` was clamped
+    (beyond an edge the derivative across it is 0). Returns ``(u − k, k, mask)``; a NaN ``u``
+    gives ``(nan, 0, 1.0)``, so that the result is NaN and the cell index stays valid.
+    """
+    if u != u:
+        return math.nan, 0, 1.0
+    m = 1.0
+    if u < 0.0:
+        u = 0.0
+        m = 0.0
+    elif u > n - 1.0:
+        u = n - 1.0
+        m = 0.0
+    k = int(u)
+    if k > n - 2:
+        k = n - 2
+    return u - k, k, m
+
+
+def _cell_slope_poly(
+    coeffs: NDArray[np.float64],
+    kx: int,
+    ky: int,
+    gu: float,
+    gv: float,
+    poly: NDArray[np.float64],
+    i: int,
+) -> None:
+    """Write the power-basis polynomials of ``gu·∂h/∂u`` and ``gv·∂h/∂v`` of cell (kx, ky)
+    into ``poly[:, i]``.
+
+    Parameters
+    ----------
+    coeffs : ndarray, shape (ny + 2, nx + 2) — :attr:`FloorMap.coeffs` [m]
+    kx, ky : cell, 0 ≤ kx ≤ nx − 2, 0 ≤ ky ≤ ny − 2 (not checked)
+    gu, gv : scale of ∂h/∂u and ∂h/∂v (grid units): ``inv_dx``, ``inv_dy`` [1/m] give the
+        gradient [m/m]; the plant folds −(m g / pads) in as well, giving the pad force [N].
+    poly : ndarray, shape (CELL_POLY_SIZE, p), written — layout of :data:`CELL_POLY_SIZE`
+    i : column of ``poly`` (the contact)
+
+    Evaluated by ``flatfloor.sim.kernel._poly_slope``. No branches (the numba plant kernel
+    inlines it). The 1-D map from the B-spline coefficients ``p_0..p_3`` of points
+    ``k−1..k+2`` to the power basis ``1, t, t², t³``, scaled by 6, is ``(p_0 + 4 p_1 + p_2,
+    3 (p_2 − p_0), 3 (p_0 + p_2) − 6 p_1, p_3 − p_0 + 3 (p_1 − p_2))``; applied to the rows and
+    then the columns of the 4 × 4 window it gives ``b{j}{i}`` = 36 × the coefficient of
+    ``t^i s^j`` of the height.
+    """
+    # rows of the window (r ~ y), each mapped along x: a{r}{i} ~ t^i, × 6
+    p0 = coeffs[ky, kx]
+    p1 = coeffs[ky, kx + 1]
+    p2 = coeffs[ky, kx + 2]
+    p3 = coeffs[ky, kx + 3]
+    a00 = p0 + 4.0 * p1 + p2
+    a01 = 3.0 * (p2 - p0)
+    a02 = 3.0 * (p0 + p2) - 6.0 * p1
+    a03 = p3 - p0 + 3.0 * (p1 - p2)
+    p0 = coeffs[ky + 1, kx]
+    p1 = coeffs[ky + 1, kx + 1]
+    p2 = coeffs[ky + 1, kx + 2]
+    p3 = coeffs[ky + 1, kx + 3]
+    a10 = p0 + 4.0 * p1 + p2
+    a11 = 3.0 * (p2 - p0)
+    a12 = 3.0 * (p0 + p2) - 6.0 * p1
+    a13 = p3 - p0 + 3.0 * (p1 - p2)
+    p0 = coeffs[ky + 2, kx]
+    p1 = coeffs[ky + 2, kx + 1]
+    p2 = coeffs[ky + 2, kx + 2]
+    p3 = coeffs[ky + 2, kx + 3]
+    a20 = p0 + 4.0 * p1 + p2
+    a21 = 3.0 * (p2 - p0)
+    a22 = 3.0 * (p0 + p2) - 6.0 * p1
+    a23 = p3 - p0 + 3.0 * (p1 - p2)
+    p0 = coeffs[ky + 3, kx]
+    p1 = coeffs[ky + 3, kx + 1]
+    p2 = coeffs[ky + 3, kx + 2]
+    p3 = coeffs[ky + 3, kx + 3]
+    a30 = p0 + 4.0 * p1 + p2
+    a31 = 3.0 * (p2 - p0)
+    a32 = 3.0 * (p0 + p2) - 6.0 * p1
+    a33 = p3 - p0 + 3.0 * (p1 - p2)
+    # the columns mapped along y: b{j}{i} ~ t^i s^j, × 36 (b00 is not needed)
+    b10 = 3.0 * (a20 - a00)
+    b20 = 3.0 * (a00 + a20) - 6.0 * a10
+    b30 = a30 - a00 + 3.0 * (a10 - a20)
+    b01 = a01 + 4.0 * a11 + a21
+    b11 = 3.0 * (a21 - a01)
+    b21 = 3.0 * (a01 + a21) - 6.0 * a11
+    b31 = a31 - a01 + 3.0 * (a11 - a21)
+    b02 = a02 + 4.0 * a12 + a22
+    b12 = 3.0 * (a22 - a02)
+    b22 = 3.0 * (a02 + a22) - 6.0 * a12
+    b32 = a32 - a02 + 3.0 * (a12 - a22)
+    b03 = a03 + 4.0 * a13 + a23
+    b13 = 3.0 * (a23 - a03)
+    b23 = 3.0 * (a03 + a23) - 6.0 * a13
+    b33 = a33 - a03 + 3.0 * (a13 - a23)
+    # derivative coefficients: ∂/∂t of t^i is i t^(i−1); undo the 36
+    u1 = gu / 36.0
+    u2 = gu / 18.0
+    u3 = gu / 12.0
+    v1 = gv / 36.0
+    v2 = gv / 18.0
+    v3 = gv / 12.0
+    poly[0, i] = u1 * b01
+    poly[1, i] = u2 * b02
+    poly[2, i] = u3 * b03
+    poly[3, i] = u1 * b11
+    poly[4, i] = u2 * b12
+    poly[5, i] = u3 * b13
+    poly[6, i] = u1 * b21
+    poly[7, i] = u2 * b22
+    poly[8, i] = u3 * b23
+    poly[9, i] = u1 * b31
+    poly[10, i] = u2 * b32
+    poly[11, i] = u3 * b33
+    poly[12, i] = v1 * b10
+    poly[13, i] = v2 * b20
+    poly[14, i] = v3 * b30
+    poly[15, i] = v1 * b11
+    poly[16, i] = v2 * b21
+    poly[17, i] = v3 * b31
+    poly[18, i] = v1 * b12
+    poly[19, i] = v2 * b22
+    poly[20, i] = v3 * b32
+    poly[21, i] = v1 * b13
+    poly[22, i] = v2 * b23
+    poly[23, i] = v3 * b33
 
 
 _KERNEL: Callable[..., tuple[float, float, float]] | None = None
