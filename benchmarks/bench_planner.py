@@ -10,12 +10,20 @@ step), the same thrust/torque bounds at every knot, the same state bounds at the
 knots, the same fixed end states, and the same dynamics: Drake's system is a
 ``SymbolicVectorSystem`` built from :func:`flatfloor.model.dynamics.state_derivative` on
 pydrake symbols. Drake runs IPOPT with Drake's defaults (no Hessian → L-BFGS; IPOPT's own
-tolerances and bound relaxation). Two initial guesses for Drake: ours (the same cubic
-interpolation and inputs we start from) and the paper's style (a straight line in state by
-``SetInitialTrajectory``, no input guess).
+tolerances and bound relaxation). Initial guesses for Drake:
+
+- ``ours``: the same start as our first IPOPT attempt (:meth:`Planner.initial_guess`: the
+  linearised optimum where the planner uses it, else the interpolation below) — primal only,
+  Drake has no way to take our multipliers;
+- ``interp``: the cubic interpolation and constant inputs (our start before the linearised
+  optimum existed), for the two nearly linear segments;
+- ``paper``: the paper's style, a straight line in state by ``SetInitialTrajectory``, no
+  input guess.
 
 Figures are wall-clock times of the solver call on this machine, best (min) and median of
-repeats; ratios are against the named peer.
+repeats (ours: at least ``--repeats``, more if that takes under a second — up to 1000 — so
+that a median is not one burst of the other jobs on a shared machine); ratios are against
+the named peer, measured in the same run.
 """
 
 from __future__ import annotations
@@ -61,11 +69,18 @@ def _drake_version() -> str:
         return "?"
 
 
-def timed(fn: Any, repeats: int) -> tuple[float, float, Any]:
-    """(min, median) wall time [s] of fn() over repeats, and the last result."""
+def timed(fn: Any, repeats: int, seconds: float = 0.0) -> tuple[float, float, Any]:
+    """(min, median) wall time [s] of fn() over repeats — or more, up to 1000, so that the
+    repeats take about ``seconds`` (a median over a few milliseconds is one burst of the
+    other jobs on a shared machine) — and the last result."""
     times = []
     out = None
-    for _ in range(repeats):
+    t0 = time.perf_counter()
+    out = fn()
+    times.append(time.perf_counter() - t0)
+    if seconds > 0:
+        repeats = max(repeats, min(1000, math.ceil(seconds / max(times[0], 1e-6))))
+    for _ in range(repeats - 1):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
@@ -113,12 +128,15 @@ class DrakePeer:
                 prog.AddBoundingBoxConstraint(PLANNER.x_lower, PLANNER.x_upper, dc.state(k))
         prog.AddBoundingBoxConstraint(xi, xi, dc.initial_state())
         prog.AddBoundingBoxConstraint(xf, xf, dc.final_state())
-        if guess == "ours":
-            x0 = _guess(xi, xf, n, t)
-            u0 = 0.005 * (PLANNER.u_lower + PLANNER.u_upper)
+        if guess in ("ours", "interp"):
+            if guess == "ours":
+                x0, u0 = PLANNER.initial_guess(xi, xf, t, n)
+            else:
+                x0 = _guess(xi, xf, n, t)
+                u0 = np.tile(0.005 * (PLANNER.u_lower + PLANNER.u_upper), (n, 1))
             for k in range(n):
                 prog.SetInitialGuess(dc.state(k), x0[k])
-                prog.SetInitialGuess(dc.input(k), u0)
+                prog.SetInitialGuess(dc.input(k), u0[k])
             for k in range(n - 1):
                 prog.SetInitialGuess(dc.time_step(k), [h])
         else:  # the paper's / Underactuated's style
@@ -178,10 +196,12 @@ def main(argv: list[str] | None = None) -> int:
     }
     ours: dict[str, dict[str, Any]] = {}
     for name, (a, b, t) in problems.items():
-        lo, med, res = timed(lambda a=a, b=b, t=t: PLANNER.plan(a, b, t), rep)
+        lo, med, res = timed(lambda a=a, b=b, t=t: PLANNER.plan(a, b, t), rep, 1.0)
+        glo, _, _ = timed(lambda a=a, b=b, t=t: PLANNER.initial_guess(a, b, t), rep, 0.3)
         ours[name] = {"min": lo, "med": med, "cost": res.cost, "iterations": res.iterations}
         say(f"ours  {name:28s} cold: min {lo * 1e3:7.1f} ms, median {med * 1e3:7.1f} ms, "
-            f"{res.iterations} it, cost {res.cost:.10g}")
+            f"{res.iterations} it, cost {res.cost:.10g} (checks + start point alone: "
+            f"{glo * 1e3:.2f} ms)")
 
     # --- ours: the 40-segment circle
     lo, med, circ = timed(lambda: PLANNER.plan_waypoints(CIRCLE, SEGMENT_T, closed=True),
@@ -202,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
             target = np.array(b, dtype=float)
             target[:2] += d
             wlo, wmed, w = timed(lambda a=a, t=t, target=target, base=base:
-                                 PLANNER.plan(a, target, t, warm_start=base), rep)
+                                 PLANNER.plan(a, target, t, warm_start=base), rep, 0.5)
             clo, _, c = timed(lambda a=a, t=t, target=target: PLANNER.plan(a, target, t), 3)
             key = f"{label} target +({d[0]:.3g}, {d[1]:.3g}) m"
             moved[key] = {"min": wlo, "med": wmed, "it": w.iterations,
@@ -223,11 +243,13 @@ def main(argv: list[str] | None = None) -> int:
         if peer is not None:
             say(f"Drake {_drake_version()} DirectCollocation + IPOPT (Drake's defaults)")
             for name, (a, b, t) in problems.items():
-                for guess in ("ours", "paper"):
+                guesses = ("ours", "paper") if name.startswith("turn") else (
+                    "ours", "interp", "paper")
+                for guess in guesses:
                     r = peer.solve(a, b, t, guess)
                     drake[f"{name} / {guess}"] = r
                     rel = (r["cost"] - ours[name]["cost"]) / ours[name]["cost"]
-                    say(f"drake {name:28s} guess {guess:5s}: {r['time']:7.2f} s, "
+                    say(f"drake {name:28s} guess {guess:6s}: {r['time']:7.2f} s, "
                         f"{r['iterations']} it, {r['status']}, cost {r['cost']:.10g} "
                         f"(rel. to ours {rel:+.1e}; min thrust {r['u_min']:.1e} N) → ours is "
                         f"{r['time'] / ours[name]['min']:.0f}× faster (best) / "
@@ -261,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
             r = drake[f"{name} / ours"]
             ratio = r["time"] / ours[name]["med"]
             say(f"  ≥ 200× faster than Drake per segment, {name}, same guess, median: "
-                f"{ratio:.0f}× {'PASS' if ratio >= 200 else 'FAIL'}")
+                f"{ratio:.0f}× (best: {r['time'] / ours[name]['min']:.0f}×) "
+                f"{'PASS' if ratio >= 200 else 'FAIL'}")
         if drake_circle is not None:
             ratio = drake_circle["time"] / 40 / (lo / 40)
             say(f"  ≥ 200× faster than Drake per segment of the 40-segment circle (ours with "

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from flatfloor.control.planner import DEFECT_TOLERANCE, Planner, PlanResult
+from flatfloor.control.planner import DEFECT_TOLERANCE, Planner, PlanResult, _build_linearised
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.waypoints import circle_states
 from flatfloor.errors import PlanningError
@@ -199,6 +199,84 @@ def test_weights_r_enter_the_cost() -> None:
 def test_wrong_number_of_weights_is_an_error() -> None:
     with pytest.raises(PlanningError, match="planner.r: expected 9 values"):
         Planner(P, PlannerConfig(r=[1.0, 2.0]))
+
+
+# ----------------------------------------------------------------------------- start point
+
+
+def test_linearised_optimum_is_the_optimum_of_a_nearly_linear_segment() -> None:
+    """On a circle segment and on the line the linearised optimum IPOPT starts from is
+    feasible and optimal already: IPOPT only certifies it."""
+    for x_init, x_final, duration in ((CIRCLE[0], CIRCLE[1], 5.0),
+                                      (at(0.0, 1.5), at(2.0, 1.5), 60.0)):
+        x0, u0 = PLANNER.initial_guess(x_init, x_final, duration)
+        res = PLANNER.plan(x_init, x_final, duration)
+        check_plan(res, x_init, x_final)
+        start = Trajectory.from_knots(res.trajectory.t, x0, u0, P)
+        assert np.max(np.abs(defects(start))) < 1e-12
+        np.testing.assert_array_equal(x0[0], x_init)
+        np.testing.assert_array_equal(x0[-1], x_final)
+        assert np.all(u0[:, 1:] >= 0.0) and np.all(u0[:, 1:] <= P.forces)
+        assert float(np.sum(PLANNER.r_diag * u0**2)) == pytest.approx(res.cost, rel=1e-7)
+        assert res.iterations <= 2
+
+
+def test_linearised_optimum_expanded_and_not_agree() -> None:
+    """The two forms of the linearised optimum (one SX function for small N, the MX graph of
+    per-interval functions for large N) compute the same thing."""
+    n = 9
+    f_sx = _build_linearised(n, P, PLANNER.r_diag, expand=True)
+    f_mx = _build_linearised(n, P, PLANNER.r_diag, expand=False)
+    rng = np.random.default_rng(3)
+    x = np.linspace(at(0.0, 0.0, 0.2), at(0.5, 0.3, 0.6), n) + 1e-3 * rng.standard_normal((n, 7))
+    u = np.abs(0.1 * rng.standard_normal((n, P.nu)))
+    w = np.concatenate((x.reshape(-1), u.reshape(-1)))
+    for a, b in zip(f_sx(w, 1.5), f_mx(w, 1.5), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+
+
+def test_large_knot_count_plans() -> None:
+    res = PLANNER.plan(at(0.0, 1.5), at(2.0, 1.5), 60.0, knots=121)
+    check_plan(res, at(0.0, 1.5), at(2.0, 1.5))
+    assert res.trajectory.n_knots == 121
+
+
+def test_same_request_gives_the_same_plan_bit_for_bit() -> None:
+    first = PLANNER.plan(CIRCLE[0], CIRCLE[1], 5.0)
+    warm = PLANNER.plan(CIRCLE[0], CIRCLE[1] + 0.01, 5.0, warm_start=first)
+    PLANNER.plan(at(0.0), at(1.0, 1.0, 2.0), 10.0)  # something else in between
+    again = PLANNER.plan(CIRCLE[0], CIRCLE[1], 5.0)
+    warm_again = PLANNER.plan(CIRCLE[0], CIRCLE[1] + 0.01, 5.0, warm_start=first)
+    for a, b in ((first, again), (warm, warm_again)):
+        np.testing.assert_array_equal(a.trajectory.x, b.trajectory.x)
+        np.testing.assert_array_equal(a.trajectory.u, b.trajectory.u)
+        assert a.cost == b.cost and a.iterations == b.iterations
+
+
+def test_plans_from_threads_equal_sequential_plans() -> None:
+    """The solvers' buffers are shared per NLP: concurrent requests must not mix."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    requests = [(CIRCLE[i], CIRCLE[i + 1], 5.0) for i in range(6)] + [
+        (at(0.0), at(1.0, 1.0, 2.0), 10.0), (at(0.0, 1.5), at(2.0, 1.5), 60.0)
+    ]
+    sequential = [PLANNER.plan(*r) for r in requests]
+    with ThreadPoolExecutor(4) as pool:
+        threaded = list(pool.map(lambda r: PLANNER.plan(*r), requests))
+    for a, b in zip(sequential, threaded, strict=True):
+        np.testing.assert_array_equal(a.trajectory.u, b.trajectory.u)
+
+
+def test_warm_start_near_the_thrust_limit() -> None:
+    """Near the thrust limit the linearised optimum breaks a bound and is not used; a re-plan
+    of the same request then starts from the previous optimum, multipliers included."""
+    a, _, _ = PLANNER._authority
+    d = 0.9 * a * 4.0**2 / 4.0 / math.sqrt(2.0)
+    first = PLANNER.plan(at(0.0), at(d, d), 4.0)
+    again = PLANNER.plan(at(0.0), at(d, d), 4.0, warm_start=first)
+    check_plan(again, at(0.0), at(d, d))
+    assert again.cost == pytest.approx(first.cost, rel=1e-9)
+    assert again.iterations < first.iterations
 
 
 # ----------------------------------------------------------------------------- waypoints

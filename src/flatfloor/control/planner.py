@@ -22,15 +22,42 @@ x_final and all bounds are solver inputs and Δt is a parameter, so a re-plan ne
 The initial and final states are fixed variables (IPOPT removes them). IPOPT's bound
 relaxation is off: a returned plan never uses a negative thrust, not even −1e-8 N.
 
-Solver strategy (each a separate IPOPT instance on the same NLP):
+Solver strategy (each a separate IPOPT instance on the same NLP, tried in turn until one
+returns a plan within :data:`DEFECT_TOLERANCE`):
 
-1. a primal–dual warm start (Mehrotra, warm-start initial point) when the request comes with
-   the :class:`PlanResult` of the same NLP — one iteration for consecutive circle segments,
-   a few for a nudged target;
-2. otherwise, or if that fails within a few iterations, Mehrotra's predictor–corrector from
-   the guess (the problem is a QP but for the heading's rotation of the body-fixed thrust, and
-   Mehrotra needs ~14 iterations where IPOPT's default needs ~18);
-3. if that fails, IPOPT's default globalised algorithm, whose status is then reported.
+1. a primal–dual start from the *linearised optimum* (:func:`_build_linearised`): the dynamics
+   linearised about the interpolation guess (and, for a warm start from a trajectory, about
+   it), the thrusters' sign handled exactly for pairs of opposite thrusters, the other bounds
+   ignored — an equality-constrained QP solved by condensing in one CasADi function (~0.5 ms
+   at 41 knots). On the nearly linear segments (a circle segment, a line, their targets moved
+   by centimetres) it is the optimum to ~1e-11 and IPOPT only certifies it: 1 iteration; a
+   turning segment takes 3 instead of 14. Not used when it breaks a bound by more than
+   :data:`_LINEAR_MAX_VIOLATION` of the bound's range (that bound is active: IPOPT does
+   better from the guess);
+2. the :class:`PlanResult` of the same NLP as a primal–dual warm start, when given — one
+   iteration for a request that is the previous one moved rigidly. Tried first when the
+   linearised optimum is not the optimum (KKT error above :data:`_LINEAR_GOOD_ERROR`: a
+   turning segment), as the previous optimum of a similar request is then the better start;
+3. Mehrotra's predictor–corrector from the guess (the problem is a QP but for the heading's
+   rotation of the body-fixed thrust, and Mehrotra needs ~14 iterations where IPOPT's default
+   needs ~18);
+4. IPOPT's default globalised algorithm, whose status is reported if it fails too.
+
+Where the time goes (41 knots; IPOPT's ``print_timing_statistics``, CasADi's ``stats()``,
+``perf`` and ``cProfile``). A cold solve from the interpolation guess was 14 iterations,
+~30 ms: ~4.5 ms per call before the first iteration — 2.5 ms of it MUMPS's analysis (the
+symbolic factorisation: once per call, not per iteration, because CasADi starts every solve
+with a new IPOPT algorithm; mostly MUMPS's MC64 permutation and scaling), the rest IPOPT's
+set-up and the least-squares multipliers' factorisation — then ~1.8 ms per iteration:
+MUMPS's numeric factorisation of the 936 × 936 KKT matrix (8.4 k nonzeros, dense fronts of
+~40: real flops, ~0.8 ms), its solves, IPOPT's own vector work (~0.35 ms) and the function
+evaluations (~0.25 ms). The Python side added ~0.7 ms, mostly CasADi's element-by-element
+numpy ⇄ DM conversions. Now: the start above (1 iteration), MUMPS without MC64 scaling in
+solvers 1–3 (same iterations, ~2 ms less per call; the robust solver keeps it), no NLP
+scaling and a first Hessian perturbation of 1e-2 from a (near) optimum, and every CasADi
+call through a function buffer on numpy arrays (:class:`_Buffered`, no conversions):
+~3.5 ms per nearly linear segment, of which ~2.4 ms are the IPOPT call, 0.5 ms the
+linearised optimum and ~0.5 ms checks, guess and results.
 
 The heading is planned the shortest way: ``x_final[2]`` is replaced by the angle equal to it
 modulo 2π that lies within π of ``x_init[2]``.
@@ -40,6 +67,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -72,7 +100,38 @@ _FAST_MAX_ITERATIONS = 100
 """Iterations the fast (Mehrotra) solver gets before the robust one takes over."""
 
 _WARM_MAX_ITERATIONS = 30
-"""Iterations a primal–dual warm start gets before a cold start from its states takes over."""
+"""Iterations a primal–dual warm start gets before the next strategy takes over."""
+
+_LINEAR_MAX_VIOLATION = 0.05
+"""Largest bound violation of the linearised optimum, as a fraction of the bound's range,
+for which IPOPT starts from it; beyond, a bound it ignores is active and IPOPT does better
+from the interpolation guess (e.g. a rest-to-rest move near the thrust limit: 14 iterations
+from the guess, 18 from the clipped linearised optimum)."""
+
+_LINEAR_GOOD_ERROR = 1e-6
+"""KKT error of a linearised optimum below which no other is tried (on the nearly linear
+segments it is ~1e-13 and IPOPT needs 1 iteration from it)."""
+
+_EXPAND_MAX_KNOTS = 100
+"""Knot counts up to this get the linearised optimum as one expanded SX function (~0.5 ms at
+41 knots, ~0.2 s to build); larger ones keep the MX graph of per-interval functions (~0.9 ms
+at 41 knots, but its build time and size grow only linearly with small constants)."""
+
+_LINEAR_PUSH = 1e-6
+"""IPOPT's primal (and slack) warm-start push from the linearised optimum. Smaller pushes
+start with a smaller complementarity but leave the Newton step no room for the start's
+rounding: 1e-7 costs 3 iterations on the circle segment instead of 1, 1e-8 five."""
+
+_LINEAR_OFF_FACTOR = 2.5
+"""κ: the bound multiplier of a thruster that the linearised optimum has off starts at no less
+than 2 r κ δ (δ = :data:`_LINEAR_PUSH`), i.e. IPOPT's barrier curvature z/s there at
+2.5 × the cost's 2 r. One iteration on all the nearly linear segments for κ in 1.5 … 5; 2 on
+the line for κ = 0.5, 2 on them all for κ = 15."""
+
+_LINEAR_MULT_PUSH = 1e-8
+"""IPOPT's multiplier warm-start push from the linearised optimum: the multipliers of the
+inactive bounds start this small (1e-6: 2 iterations on the circle segment instead of 1;
+1e-9 and below: one more on some turning segments)."""
 
 # IPOPT return statuses that give a usable plan (checked against DEFECT_TOLERANCE too)
 _OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -144,6 +203,39 @@ class PlanResult:
 # ----------------------------------------------------------------------------- the NLP
 
 
+class _Buffered:
+    """A CasADi function evaluated through its buffer, on numpy arrays owned here.
+
+    CasADi's conversions between numpy and DM go element by element through SWIG: ~70 µs
+    per 656-vector into a call and ~40 µs out of it, ~0.7 ms of a 4.5 ms IPOPT call with its
+    eight inputs and six outputs. The buffer reads and writes these arrays in place instead.
+    Not reentrant: the caller holds the owning :class:`_Nlp`'s lock from the call until it
+    has copied what it keeps of the results.
+    """
+
+    def __init__(self, fn: Any) -> None:
+        self.fn = fn
+        self._buf, self._eval = fn.buffer()
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args: ArrayLike) -> list[Array]:
+        """Evaluate at ``args`` (one per input, broadcast to its size); the outputs are this
+        object's arrays, overwritten by the next call."""
+        for dst, src in zip(self.args, args, strict=True):
+            dst[:] = src
+        self._eval()
+        return self.res
+
+    def stats(self) -> dict[str, Any]:
+        """The statistics of the last evaluation (for a solver: IPOPT's status, iterations)."""
+        return dict(self._buf.stats())
+
+
 @dataclass
 class _Nlp:
     """One built NLP and its solvers, sharing one SX graph:
@@ -152,7 +244,10 @@ class _Nlp:
       rotation of the body thrust; about 25 % fewer iterations than the default on it),
     - ``robust``: IPOPT's default globalised (line-search) algorithm, the fall-back when the
       fast one does not converge,
-    - ``warm``: Mehrotra from a previous optimum, primal and dual (IPOPT's warm start).
+    - ``warm``: Mehrotra from a previous optimum, primal and dual (IPOPT's warm start),
+    - ``linear``: Mehrotra from the linearised optimum, primal and dual.
+
+    Solvers and :attr:`linearised` are :class:`_Buffered`: hold :attr:`lock` while using them.
     """
 
     n: int
@@ -160,19 +255,26 @@ class _Nlp:
     prob: dict[str, Any]
     cfg: PlannerConfig
     build_time_s: float
+    linearised: _Buffered
+    """(w̄, Δt) → (w, λ_g, λ_x, e): the linearised optimum about w̄ (:func:`_build_linearised`)"""
     last_build_s: float = 0.0
-    _solvers: dict[str, Any] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    _solvers: dict[str, _Buffered] = field(default_factory=dict)
 
-    def solver(self, kind: str) -> Any:
+    def solver(self, kind: str) -> _Buffered:
         """The solver of this kind, created on first use (creation time is added to
-        ``build_time_s``)."""
+        ``build_time_s``). Inputs x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0; outputs x, f, g,
+        lam_x, lam_g, lam_p."""
         s = self._solvers.get(kind)
         if s is None:
             import casadi as ca
 
             t0 = time.perf_counter()
-            opts = {"expand": True, "print_time": False, "ipopt": _ipopt_options(self.cfg, kind)}
-            s = ca.nlpsol(f"hermite_simpson_{self.n}_{kind}", "ipopt", self.prob, opts)
+            opts = {
+                "expand": True, "print_time": False, "calc_lam_p": False,
+                "ipopt": _ipopt_options(self.cfg, kind),
+            }
+            s = _Buffered(ca.nlpsol(f"hermite_simpson_{self.n}_{kind}", "ipopt", self.prob, opts))
             self._solvers[kind] = s
             self.last_build_s = time.perf_counter() - t0
             self.build_time_s += self.last_build_s
@@ -198,6 +300,9 @@ def _platform_key(p: Platform) -> tuple[Any, ...]:
 
 
 def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
+    """IPOPT's options for a solver kind: ``fast`` (Mehrotra from the guess), ``robust``
+    (IPOPT's default algorithm), ``warm`` (Mehrotra from a previous plan's optimum, primal and
+    dual) or ``linear`` (Mehrotra from the linearised optimum, primal and dual)."""
     opts: dict[str, Any] = {
         "print_level": 0,
         "sb": "yes",
@@ -210,13 +315,28 @@ def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
         "bound_relax_factor": 0.0,
         "honor_original_bounds": "yes",
     }
-    if kind in ("fast", "warm"):
+    if kind in ("fast", "warm", "linear"):
         opts["mehrotra_algorithm"] = "yes"
         # Mehrotra's steps are not globalised: give up early and let the robust solver
         # finish; its restoration phase must not inherit Mehrotra's settings (IPOPT 3.14
         # crashes in the restoration phase's search direction when it does)
         opts["resto.mehrotra_algorithm"] = "no"
         opts["max_iter"] = min(cfg.max_iterations, _FAST_MAX_ITERATIONS)
+        # MUMPS's MC64 permutation and scaling are ~2 ms of every call's analysis and
+        # factorisations and change nothing on these problems (states and inputs of order
+        # one); the robust solver keeps them for the badly scaled requests
+        opts["mumps_permuting_scaling"] = 0
+        opts["mumps_scaling"] = 0
+    if kind in ("warm", "linear"):
+        # from a (near) optimum: IPOPT's scaling would change nothing here (it scales only
+        # gradients above 100) but costs a Jacobian evaluation; where the KKT matrix is not
+        # quite convex there (a turning segment), the first perturbation tried is 1e-2
+        # rather than 1e-4 (one factorisation less)
+        opts["nlp_scaling_method"] = "none"
+        opts["first_hessian_perturbation"] = 1e-2
+        # iterative refinement of the KKT solves only where their residual asks for it
+        # (IPOPT's test stays on; one back-solve and residual less per solve, ~0.15 ms)
+        opts["min_refinement_steps"] = 0
     if kind == "warm":
         opts.update(
             warm_start_init_point="yes",
@@ -225,6 +345,16 @@ def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
             warm_start_slack_bound_push=1e-9,
             warm_start_slack_bound_frac=1e-9,
             warm_start_mult_bound_push=1e-9,
+        )
+        opts["max_iter"] = min(cfg.max_iterations, _WARM_MAX_ITERATIONS)
+    if kind == "linear":
+        opts.update(
+            warm_start_init_point="yes",
+            warm_start_bound_push=_LINEAR_PUSH,
+            warm_start_bound_frac=_LINEAR_PUSH,
+            warm_start_slack_bound_push=_LINEAR_PUSH,
+            warm_start_slack_bound_frac=_LINEAR_PUSH,
+            warm_start_mult_bound_push=_LINEAR_MULT_PUSH,
         )
         opts["max_iter"] = min(cfg.max_iterations, _WARM_MAX_ITERATIONS)
     return opts
@@ -251,9 +381,208 @@ def _build(n: int, platform: Platform, r_diag: Array, cfg: PlannerConfig) -> _Nl
     cost = ca.sum2(ca.sum1(ca.DM(r_diag) * u**2))
     w = ca.vertcat(ca.vec(x), ca.vec(u))  # column-major: knot k's state is contiguous
     prob = {"x": w, "p": dt, "f": cost, "g": ca.vec(defect)}
-    nlp = _Nlp(n, nu, prob, cfg, time.perf_counter() - t0)
-    nlp.solver("fast")
+    linearised = _Buffered(_build_linearised(n, platform, r_diag))
+    nlp = _Nlp(n, nu, prob, cfg, time.perf_counter() - t0, linearised)
+    nlp.solver("linear")
     return nlp
+
+
+def _thruster_pairs(platform: Platform, r_diag: Array) -> tuple[list[int], list[tuple[int, int]]]:
+    """Inputs of the linearised problem: (free inputs, pairs of opposite thrusters).
+
+    A pair is two thrusters (inputs ≥ 1, both bounded below by 0) whose wrench columns are
+    exact opposites and whose weights are equal: only their net n = f_a − f_b enters the
+    dynamics, and the cheapest split is (max(n, 0), max(−n, 0)) at cost r n², so the pair is
+    one free input of the linearised problem, with its sign bound handled exactly. The wheel
+    torque and unpaired thrusters are free inputs (their bounds ignored)."""
+    w = platform.wrench_matrix
+    tol = 1e-12 * float(np.max(np.abs(w)))
+    used: set[int] = set()
+    pairs: list[tuple[int, int]] = []
+    for a in range(1, platform.nu):
+        for b in range(a + 1, platform.nu):
+            if (
+                a not in used and b not in used and r_diag[a] == r_diag[b]
+                and np.allclose(w[:, a], -w[:, b], rtol=0.0, atol=tol)
+            ):
+                pairs.append((a, b))
+                used |= {a, b}
+    return [j for j in range(platform.nu) if j not in used], pairs
+
+
+def _build_linearised(
+    n: int, platform: Platform, r_diag: Array, expand: bool | None = None
+) -> Any:
+    """The linearised optimum about a point w̄ = (x̄, ū), as a CasADi function
+    (w̄, Δt) → (w, λ_g, λ_x, e) with w the new point, λ_g, λ_x its multipliers in IPOPT's
+    (CasADi's) convention, ready for a primal–dual warm start, and e its KKT error in the
+    NLP (the larger of its largest defect and the largest entry of the Lagrangian's gradient
+    over the free variables; bounds other than the thrusters' sign not counted).
+
+    The defects are linearised about w̄,
+    ``d_k + A_k δx_k + B_k δx_{k+1} + C_k δv_k + D_k δv_{k+1} = 0``, in the inputs v of
+    :func:`_thruster_pairs` (u = T v): the problem ``min Σ_k v_kᵀ R_v v_k`` subject to them
+    and to δx_0 = δx_{N−1} = 0 — all other bounds ignored — is an equality-constrained QP
+    with one solution, found by condensing:
+
+    - backward, Φ_{N−1} = I, G_k = Φ_{k+1} B_k⁻¹, Φ_k = −G_k A_k: the end state is
+      δx_{N−1} = c + M δv with M's blocks −G_k C_k (at v_k) and −G_k D_k (at v_{k+1}) and
+      c = −Σ G_k d_k;
+    - the minimum-norm step: μ = (M H⁻¹ Mᵀ)⁻¹ (c − M v̄) (7 × 7, Jacobi-scaled),
+      v = −H⁻¹ Mᵀ μ with H = 2 R_v;
+    - forward, δx_{k+1} = −B_k⁻¹ (d_k + A_k δx_k + C_k δv_k + D_k δv_{k+1});
+    - the defects' multipliers λ_k = −G_kᵀ μ, the thrusters' bound multipliers from the
+      pair split (−2 r |n| on the thruster of a pair that is off, 0 elsewhere; in λ_x at
+      least 2 r κ δ in magnitude, κ = :data:`_LINEAR_OFF_FACTOR`, δ = :data:`_LINEAR_PUSH`).
+
+    ``expand``: one SX function (default for N ≤ :data:`_EXPAND_MAX_KNOTS`) or the MX graph
+    of per-interval functions (default above).
+
+    Where the dynamics are linear along w̄ (a heading that w̄ already has right) the result
+    is feasible, and optimal in the NLP when no other bound is active and w̄'s inputs give
+    the heading's influence right too (the linearisation takes ∂ẋ/∂θ at ū); a second step
+    from the result fixes that (see :func:`_linearised_start`).
+    """
+    import casadi as ca
+
+    from flatfloor.model.dynamics import casadi_xdot
+
+    nu = platform.nu
+    free, pairs = _thruster_pairs(platform, r_diag)
+    nv = len(free) + len(pairs)
+    t_map = np.zeros((nu, nv))  # u (signed) = T v, with W T v the pair's net wrench
+    t_inv = np.zeros((nv, nu))  # v̄ = T⁺ ū
+    r_v = np.zeros(nv)
+    for c, j in enumerate(free):
+        t_map[j, c] = t_inv[c, j] = 1.0
+        r_v[c] = r_diag[j]
+    for c, (a, b) in enumerate(pairs, len(free)):
+        t_map[a, c], t_map[b, c] = 0.5, -0.5
+        t_inv[c, a], t_inv[c, b] = 1.0, -1.0
+        r_v[c] = r_diag[a]
+    # a zero weight leaves the QP without a unique solution: weigh it a little for the guess
+    r_max = float(r_v.max()) if r_v.size and r_v.max() > 0 else 1.0
+    r_v = np.maximum(r_v, 1e-9 * r_max)
+    h_inv = np.tile(0.5 / r_v, n)
+
+    # one interval: B⁻¹ [d, A, C, D] and B
+    x0, x1 = ca.SX.sym("x0", NX), ca.SX.sym("x1", NX)
+    u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
+    h = ca.SX.sym("h")
+    f0, f1 = casadi_xdot(x0, u0, platform), casadi_xdot(x1, u1, platform)
+    xm = 0.5 * (x0 + x1) + h / 8.0 * (f0 - f1)
+    d = x1 - x0 - h / 6.0 * (f0 + 4.0 * casadi_xdot(xm, 0.5 * (u0 + u1), platform) + f1)
+    tm = ca.DM(t_map)
+    b = ca.jacobian(d, x1)
+    rhs = ca.horzcat(
+        d, ca.jacobian(d, x0), ca.mtimes(ca.jacobian(d, u0), tm), ca.mtimes(ca.jacobian(d, u1), tm)
+    )
+    nq = 1 + NX + 2 * nv
+    interval = ca.Function("interval", [x0, u0, x1, u1, h], [ca.solve(b, rhs), b])
+    # the new point's defect and the gradient of λᵀd (for its KKT error)
+    lam_k = ca.SX.sym("lam", NX)
+    ld = ca.dot(lam_k, d)
+    check = ca.Function("check", [x0, u0, x1, u1, h, lam_k], [
+        ca.mmax(ca.fabs(d)), ca.gradient(ld, x0), ca.gradient(ld, u0), ca.gradient(ld, x1),
+        ca.gradient(ld, u1),
+    ])
+
+    # backward step: (Φ_{k+1}, B⁻¹[d A C D], B) → (Φ_k, [−G C, −G D, −G d], G)
+    phi = ca.SX.sym("phi", NX, NX)
+    q = ca.SX.sym("q", NX, nq)
+    bk = ca.SX.sym("b", NX, NX)
+    qd, qa, qc, qdd = q[:, 0], q[:, 1:1 + NX], q[:, 1 + NX:1 + NX + nv], q[:, 1 + NX + nv:]
+    back = ca.Function("back", [phi, q, bk], [
+        -ca.mtimes(phi, qa),
+        ca.horzcat(-ca.mtimes(phi, qc), -ca.mtimes(phi, qdd), -ca.mtimes(phi, qd)),
+        ca.solve(bk.T, phi.T).T,
+    ])
+    # forward step: (δx_k, B⁻¹[d A C D], δv_k, δv_{k+1}) → δx_{k+1}
+    dx = ca.SX.sym("dx", NX)
+    dv0, dv1 = ca.SX.sym("dv0", nv), ca.SX.sym("dv1", nv)
+    fwd = ca.Function("fwd", [dx, q, dv0, dv1], [
+        -(qd + ca.mtimes(qa, dx) + ca.mtimes(qc, dv0) + ca.mtimes(qdd, dv1))
+    ])
+    # the minimum-norm step on the end-state condition
+    ms = ca.SX.sym("M", NX, nv * n)
+    cs = ca.SX.sym("c", NX)
+    vb = ca.SX.sym("vbar", nv * n)
+    hi = ca.DM(h_inv)
+    s_mat = ca.mtimes(ms, ca.mtimes(ca.diag(hi), ms.T))
+    sc = 1.0 / ca.sqrt(ca.diag(s_mat))
+    dsc = ca.diag(sc)
+    mu_s = sc * ca.solve(ca.mtimes(dsc, ca.mtimes(s_mat, dsc)), sc * (cs - ca.mtimes(ms, vb)))
+    step = ca.Function("step", [ms, cs, vb], [mu_s, -hi * ca.mtimes(ms.T, mu_s)])
+    # v → u and the thrusters' bound multipliers (λ_x < 0 at a lower bound), as the optimum
+    # of the linearised problem has them (for its KKT error) and as IPOPT starts from them:
+    # on the thruster of a pair that is off, 2 r |n| — and for the start at least 2 r κ δ,
+    # so that IPOPT's barrier term z/s at the pushed start (s = δ) prices a step below zero
+    # at least like the cost does. A pair that is off altogether (n = 0, both multipliers 0
+    # at the optimum) otherwise looks to IPOPT like a free net force at half the cost, the
+    # KKT matrix loses its inertia (a line: δ_w = 1 needed) and it takes 2 iterations, not 1.
+    vs = ca.SX.sym("v", nv)
+    us: list[Any] = [None] * nu
+    lams: list[Any] = [ca.SX(0.0)] * nu
+    starts: list[Any] = [ca.SX(0.0)] * nu
+    least = _LINEAR_OFF_FACTOR * _LINEAR_PUSH
+    for c, j in enumerate(free):
+        us[j] = vs[c]
+    for c, (a, b_) in enumerate(pairs, len(free)):
+        us[a], us[b_] = ca.fmax(vs[c], 0.0), ca.fmax(-vs[c], 0.0)
+        lams[a], lams[b_] = -2.0 * r_v[c] * us[b_], -2.0 * r_v[c] * us[a]
+        starts[a] = -2.0 * r_v[c] * ca.fmax(us[b_], least) * (vs[c] <= 0.0)
+        starts[b_] = -2.0 * r_v[c] * ca.fmax(us[a], least) * (vs[c] >= 0.0)
+    split = ca.Function(
+        "split", [vs], [ca.vertcat(*us), ca.vertcat(*lams), ca.vertcat(*starts)]
+    )
+
+    m = n - 1
+    xs = ca.MX.sym("X", NX, n)
+    uu = ca.MX.sym("U", nu, n)
+    dt = ca.MX.sym("dt")
+    qs, bs = interval.map(m)(xs[:, :-1], uu[:, :-1], xs[:, 1:], uu[:, 1:], dt)
+
+    def blocks(width: int, order: Sequence[int]) -> list[int]:
+        return [k * width + i for k in order for i in range(width)]
+
+    rev = list(range(m - 1, -1, -1))
+    _, contrib, g_all = back.mapaccum("backward", m)(
+        ca.MX.eye(NX), qs[:, blocks(nq, rev)], bs[:, blocks(NX, rev)]
+    )
+    wc = 2 * nv + 1
+    contrib = contrib[:, blocks(wc, rev)]  # back in interval order
+    g_all = g_all[:, blocks(NX, rev)]
+    m_c = contrib[:, [k * wc + i for k in range(m) for i in range(nv)]]
+    m_d = contrib[:, [k * wc + nv + i for k in range(m) for i in range(nv)]]
+    m_full = ca.horzcat(m_c, ca.MX.zeros(NX, nv)) + ca.horzcat(ca.MX.zeros(NX, nv), m_d)
+    c_end = ca.sum2(contrib[:, [k * wc + 2 * nv for k in range(m)]])
+    v_bar = ca.mtimes(ca.DM(t_inv), uu)
+    mu, v = step(m_full, c_end, ca.vec(v_bar))
+    v = ca.reshape(v, nv, n)
+    dv = v - v_bar
+    dxs = fwd.mapaccum("forward", m)(ca.MX.zeros(NX), qs, dv[:, :-1], dv[:, 1:])
+    x_new = xs + ca.horzcat(ca.MX.zeros(NX), dxs)
+    lam_g = -ca.mtimes(mu.T, g_all).T  # λ_k = −G_kᵀ μ, stacked
+    u_new, lam_u, lam_start = split.map(n)(v)
+    # KKT error of the new point in the NLP: its largest defect and the largest entry of the
+    # Lagrangian's gradient over the free variables (interior states, inputs)
+    dmax, gx0, gu0, gx1, gu1 = check.map(m)(
+        x_new[:, :-1], u_new[:, :-1], x_new[:, 1:], u_new[:, 1:], dt, ca.reshape(lam_g, NX, m)
+    )
+    zx, zu = ca.MX.zeros(NX, 1), ca.MX.zeros(nu, 1)
+    grad_x = ca.horzcat(gx0, zx) + ca.horzcat(zx, gx1)
+    grad_u = ca.horzcat(gu0, zu) + ca.horzcat(zu, gu1) + 2.0 * ca.DM(r_diag) * u_new + lam_u
+    error = ca.fmax(ca.mmax(dmax), ca.fmax(ca.mmax(ca.fabs(grad_x[:, 1:-1])),
+                                           ca.mmax(ca.fabs(grad_u))))
+    fn = ca.Function(
+        f"linearised_{n}",
+        [ca.vertcat(ca.vec(xs), ca.vec(uu)), dt],
+        [ca.vertcat(ca.vec(x_new), ca.vec(u_new)), lam_g,
+         ca.vertcat(ca.MX.zeros(NX * n), ca.vec(lam_start)), error],
+    )
+    if expand is None:
+        expand = n <= _EXPAND_MAX_KNOTS
+    return fn.expand() if expand else fn
 
 
 def _get_nlp(
@@ -363,6 +692,61 @@ def _se2_align(traj_x: Array, x_init: Array) -> Array:
     x[:, 3:5] = x[:, 3:5] @ rot.T
     x[:, 2] += dth
     return x
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """One IPOPT attempt of a request: the solver kind and its start (primal, and the
+    multipliers for the warm-start kinds)."""
+
+    kind: str
+    x0: Array
+    lam_g0: Array | None = None
+    lam_x0: Array | None = None
+
+
+def _linearised_start(
+    nlp: _Nlp, bases: Sequence[Array], dt: float, lbx: Array, ubx: Array
+) -> tuple[Array, Array, Array, float] | None:
+    """(x0, λ_g, λ_x, KKT error) of the linearised optimum with the smallest KKT error, moved
+    into the bounds; None when none qualifies.
+
+    A step about each point of ``bases`` in turn (the guess; the previous plan, for a warm
+    start), and when its KKT error is above :data:`_LINEAR_GOOD_ERROR` a second step from the
+    result (the first step's ∂ẋ/∂θ is taken at the guess's inputs: a circle segment whose
+    target moved 2 cm has KKT error 3e-4 after the first step, 4e-8 after the second; moved
+    20 cm, IPOPT needs 11 iterations from the first and 2 from the second), until one is good
+    enough. A candidate qualifies when it is finite and violates no bound by more than
+    :data:`_LINEAR_MAX_VIOLATION` of the bound's range (fixed variables excepted: they are
+    set exactly).
+    """
+    span = ubx - lbx
+    ranged = np.isfinite(span) & (span > 0)
+
+    def step(w0: Array) -> tuple[float, Array, Array, Array] | None:
+        w, lam_g, lam_x, err = (a.copy() for a in nlp.linearised(w0, dt))
+        e = float(err[0])
+        if not (math.isfinite(e) and np.all(np.isfinite(w)) and np.all(np.isfinite(lam_g))):
+            return None
+        over = np.maximum(lbx - w, w - ubx)[ranged] / span[ranged]
+        if over.size and float(over.max()) > _LINEAR_MAX_VIOLATION:
+            return None
+        return e, w, lam_g, lam_x
+
+    best: tuple[float, Array, Array, Array] | None = None
+    for w0 in bases:
+        cand = step(w0)
+        if cand is not None and cand[0] > _LINEAR_GOOD_ERROR:
+            again = step(np.clip(cand[1], lbx, ubx))
+            if again is not None and again[0] < cand[0]:
+                cand = again
+        if cand is not None and (best is None or cand[0] < best[0]):
+            best = cand
+        if best is not None and best[0] <= _LINEAR_GOOD_ERROR:
+            break
+    if best is None:
+        return None
+    return np.clip(best[1], lbx, ubx), best[2], best[3], best[0]
 
 
 # ----------------------------------------------------------------------------- planner
@@ -534,53 +918,53 @@ class Planner:
 
     # ------------------------------------------------------------------ planning
 
-    def plan(
+    def initial_guess(
         self,
         x_init: ArrayLike,
         x_final: ArrayLike,
         duration: float,
         knots: int | None = None,
         warm_start: Trajectory | PlanResult | None = None,
-        t0: float = 0.0,
-    ) -> PlanResult:
-        """Plan a minimum-energy trajectory from ``x_init`` to ``x_final`` in ``duration``.
-
-        Parameters
-        ----------
-        x_init, x_final : shape (7,) — start and target states
-        duration : [s], > 0
-        knots : N, default ``planner.knots``
-        warm_start : a previous plan to start from. Its states, resampled on the new knots,
-            moved rigidly so that they start at x_init and corrected linearly to end at
-            x_final, and its inputs are the primal guess; a :class:`PlanResult` with the same
-            N and duration also gives its multipliers (primal–dual warm start). Default: an
-            interpolation between the end states (:func:`_guess`).
-        t0 : time of the first knot in the returned trajectory [s]
-
-        Returns
-        -------
-        PlanResult — the trajectory has N knots from t0 to t0 + duration.
+    ) -> tuple[Array, Array]:
+        """The point IPOPT's first attempt of :meth:`plan` starts from, as (x (N, 7),
+        u (N, nu)): the linearised optimum if it is used, else the guess (both within the
+        bounds). For comparisons that give another solver the same start.
 
         Raises
         ------
-        PlanningError : a bad request (see :meth:`check_request`) or a solver failure, with
-            IPOPT's status and the likely cause.
+        PlanningError : a bad request (see :meth:`check_request`).
         """
-        start = time.perf_counter()
         xi, xf, t, n = self.check_request(x_init, x_final, duration, knots)
-        nlp, build_time = _get_nlp(n, self.platform, self.r_diag, self.cfg)
-        dt = t / (n - 1)
+        nlp, _ = _get_nlp(n, self.platform, self.r_diag, self.cfg)
+        with nlp.lock:
+            attempts = self._attempts(nlp, xi, xf, t, n, warm_start)[0]
+        return nlp.unpack(attempts[0].x0.copy())
 
+    def _bounds(self, n: int, xi: Array, xf: Array) -> tuple[Array, Array, Array, Array]:
+        """(lbx, ubx) of the NLP and the state bounds (lower, upper), shape (N, 7)."""
         lbx_x = np.tile(self.x_lower, (n, 1))
         ubx_x = np.tile(self.x_upper, (n, 1))
         lbx_x[0] = ubx_x[0] = xi
         lbx_x[-1] = ubx_x[-1] = xf
-        lbx = nlp.pack(lbx_x, np.tile(self.u_lower, (n, 1)))
-        ubx = nlp.pack(ubx_x, np.tile(self.u_upper, (n, 1)))
-        args: dict[str, Any] = {"p": dt, "lbx": lbx, "ubx": ubx, "lbg": 0.0, "ubg": 0.0}
+        u_lo = np.tile(self.u_lower, (n, 1))
+        u_up = np.tile(self.u_upper, (n, 1))
+        return (np.concatenate((lbx_x.reshape(-1), u_lo.reshape(-1))),
+                np.concatenate((ubx_x.reshape(-1), u_up.reshape(-1))), lbx_x, ubx_x)
 
-        kinds = ["fast", "robust"]
+    def _attempts(
+        self,
+        nlp: _Nlp,
+        xi: Array,
+        xf: Array,
+        t: float,
+        n: int,
+        warm_start: Trajectory | PlanResult | None,
+    ) -> tuple[list[_Attempt], Array, Array]:
+        """The solver attempts of a request in order (see the module's solver strategy), and
+        the NLP's (lbx, ubx)."""
+        lbx, ubx, lbx_x, ubx_x = self._bounds(n, xi, xf)
         prev = warm_start.trajectory if isinstance(warm_start, PlanResult) else warm_start
+        duals: tuple[Array, Array] | None = None
         if prev is None:
             x0 = _guess(xi, xf, n, t)
             u0 = np.tile(0.005 * (self.u_lower + self.u_upper), (n, 1))
@@ -601,53 +985,110 @@ class Planner:
                 and warm_start.trajectory.n_knots == n
                 and abs(prev.duration - t) <= 1e-9 * t
             ):
-                # same NLP: start from the previous optimum, multipliers included (the
-                # defect multipliers rotated with the states). One iteration when the request
-                # is the previous one moved rigidly (consecutive circle segments), a few for
-                # a small change of the target; if it struggles, a cold start from the same
-                # states takes over.
+                # same NLP: its optimum, multipliers included (the defect multipliers
+                # rotated with the states) — one iteration when the request is the previous
+                # one moved rigidly
                 lam_x, lam_g = warm_start._duals
-                args["lam_x0"] = lam_x
-                args["lam_g0"] = _rotate_lam_g(lam_g, n, xi[2] - prev.x[0, 2])
-                kinds.insert(0, "warm")
-        x0 = np.clip(x0, lbx_x, ubx_x)
-        u0 = np.clip(u0, self.u_lower, self.u_upper)
-        args["x0"] = nlp.pack(x0, u0)
+                duals = (lam_x, _rotate_lam_g(lam_g, n, xi[2] - prev.x[0, 2]))
+        w0 = nlp.pack(np.clip(x0, lbx_x, ubx_x), np.clip(u0, self.u_lower, self.u_upper))
+        attempts: list[_Attempt] = []
+        bases = [w0]
+        if prev is not None:
+            # the interpolation first: the previous plan's inputs make the linearisation of
+            # the heading's influence worse for a moved target (a line's target moved 2 cm
+            # sideways: KKT error 7e-3 about the previous plan, 1e-13 about the guess); the
+            # previous plan itself only without its optimum's multipliers (with them, the
+            # "warm" attempt does better where the interpolation is not good enough)
+            interp = nlp.pack(np.clip(_guess(xi, xf, n, t), lbx_x, ubx_x),
+                              np.tile(0.005 * (self.u_lower + self.u_upper), (n, 1)))
+            bases = [interp] if duals is not None else [interp, w0]
+        lin = _linearised_start(nlp, bases, t / (n - 1), lbx, ubx)
+        if lin is not None:
+            attempts.append(_Attempt("linear", lin[0], lam_g0=lin[1], lam_x0=lin[2]))
+        if duals is not None:
+            warm = _Attempt("warm", w0, lam_g0=duals[1], lam_x0=duals[0])
+            # a linearised optimum that is not the optimum (a turning segment) is a worse
+            # start than the previous optimum of a similar request: re-planning a turning
+            # segment whose target moved 2 cm takes 3 iterations (median) from the latter,
+            # 7 from the former
+            if lin is not None and lin[3] > _LINEAR_GOOD_ERROR:
+                attempts.insert(0, warm)
+            else:
+                attempts.append(warm)
+        attempts += [_Attempt("fast", w0), _Attempt("robust", w0)]
+        return attempts, lbx, ubx
 
-        iterations = 0
-        for kind in kinds:
-            solver = nlp.solver(kind)
-            build_time += nlp.last_build_s
-            sol = solver(**args)
-            stats = solver.stats()
-            status = str(stats.get("return_status", "unknown"))
-            iterations += int(stats.get("iter_count", 0))
-            w = np.asarray(sol["x"]).reshape(-1)
-            g = np.asarray(sol["g"]).reshape(-1)
-            defect = float(np.max(np.abs(g))) if g.size else 0.0
-            ok = status in _OK_STATUSES and bool(np.all(np.isfinite(w)))
-            if ok and defect <= DEFECT_TOLERANCE:
-                break
-            args.pop("lam_x0", None)
-            args.pop("lam_g0", None)
-        else:
-            cause = _LIKELY_CAUSE.get(status, "see IPOPT's documentation of this status")
-            if ok:
-                cause = f"the collocation defect {defect:.2g} exceeds {DEFECT_TOLERANCE:g}"
-            raise PlanningError(
-                f"planning failed after {iterations} IPOPT iterations ({status}): {cause}"
-            )
+    def plan(
+        self,
+        x_init: ArrayLike,
+        x_final: ArrayLike,
+        duration: float,
+        knots: int | None = None,
+        warm_start: Trajectory | PlanResult | None = None,
+        t0: float = 0.0,
+    ) -> PlanResult:
+        """Plan a minimum-energy trajectory from ``x_init`` to ``x_final`` in ``duration``.
+
+        Parameters
+        ----------
+        x_init, x_final : shape (7,) — start and target states
+        duration : [s], > 0
+        knots : N, default ``planner.knots``
+        warm_start : a previous plan to start from. Its states, resampled on the new knots,
+            moved rigidly so that they start at x_init and corrected linearly to end at
+            x_final, and its inputs are the guess (and a second point, after the
+            interpolation, to linearise the dynamics about); a :class:`PlanResult` with the
+            same N and duration also gives its multipliers (primal–dual warm start).
+            Default: an interpolation between the end states (:func:`_guess`).
+        t0 : time of the first knot in the returned trajectory [s]
+
+        Returns
+        -------
+        PlanResult — the trajectory has N knots from t0 to t0 + duration.
+
+        Raises
+        ------
+        PlanningError : a bad request (see :meth:`check_request`) or a solver failure, with
+            IPOPT's status and the likely cause.
+        """
+        start = time.perf_counter()
+        xi, xf, t, n = self.check_request(x_init, x_final, duration, knots)
+        nlp, build_time = _get_nlp(n, self.platform, self.r_diag, self.cfg)
+        dt = t / (n - 1)
+        with nlp.lock:
+            attempts, lbx, ubx = self._attempts(nlp, xi, xf, t, n, warm_start)
+            iterations = 0
+            for attempt in attempts:
+                solver = nlp.solver(attempt.kind)
+                build_time += nlp.last_build_s
+                lam_x0 = 0.0 if attempt.lam_x0 is None else attempt.lam_x0
+                lam_g0 = 0.0 if attempt.lam_g0 is None else attempt.lam_g0
+                res = solver(attempt.x0, dt, lbx, ubx, 0.0, 0.0, lam_x0, lam_g0)
+                stats = solver.stats()
+                status = str(stats.get("return_status", "unknown"))
+                iterations += int(stats.get("iter_count", 0))
+                w, g = res[0], res[2]
+                defect = float(np.max(np.abs(g))) if g.size else 0.0
+                ok = status in _OK_STATUSES and bool(np.all(np.isfinite(w)))
+                if ok and defect <= DEFECT_TOLERANCE:
+                    break
+            else:
+                cause = _LIKELY_CAUSE.get(status, "see IPOPT's documentation of this status")
+                if ok:
+                    cause = f"the collocation defect {defect:.2g} exceeds {DEFECT_TOLERANCE:g}"
+                raise PlanningError(
+                    f"planning failed after {iterations} IPOPT iterations ({status}): {cause}"
+                )
+            w = w.copy()
+            cost = float(res[1][0])
+            duals = (res[3].copy(), res[4].copy())
         x, u = nlp.unpack(w)
         # the end states are fixed variables: write them exactly as requested
         x[0], x[-1] = xi, xf
         traj = Trajectory.from_knots(t0 + dt * np.arange(n), x, u, self.platform)
-        duals = (
-            np.asarray(sol["lam_x"]).reshape(-1).copy(),
-            np.asarray(sol["lam_g"]).reshape(-1).copy(),
-        )
         return PlanResult(
             trajectory=traj,
-            cost=float(sol["f"]),
+            cost=cost,
             solve_time_s=time.perf_counter() - start - build_time,
             iterations=iterations,
             status=status,
