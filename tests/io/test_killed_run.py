@@ -12,10 +12,11 @@ from flatfloor.cli import main
 
 def test_sigkilled_run_leaves_a_readable_partial_log(tmp_path, capsys):
     out = tmp_path / "run"
+    stderr = (tmp_path / "stderr.txt").open("w")
     proc = subprocess.Popen(
         [sys.executable, "-m", "flatfloor.cli", "run", "circle", "--floor", "flat", "--quiet",
          "--set", "scenario.laps=20", "--out", str(out)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL, stderr=stderr,
     )
     partial = out / "log.partial.mcap"
     deadline = time.monotonic() + 120
@@ -23,13 +24,16 @@ def test_sigkilled_run_leaves_a_readable_partial_log(tmp_path, capsys):
         while time.monotonic() < deadline:
             if partial.exists() and partial.stat().st_size > 1_500_000:  # a few chunks
                 break
-            assert proc.poll() is None, "the run ended before it could be killed"
+            assert proc.poll() is None, (
+                f"the run ended (status {proc.returncode}) before it could be killed: "
+                f"{(tmp_path / 'stderr.txt').read_text()[-2000:]}")
             time.sleep(0.1)
         else:
             raise AssertionError("the log did not grow")
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
+        stderr.close()
     assert not (out / "log.mcap").exists()  # the complete name only for a finished run
     report = tmp_path / "report"
     assert main(["report", str(partial), "--out", str(report)]) == 0
