@@ -53,18 +53,21 @@ def irregular():
 
 
 def lp_reference(wm, fmax, w):
-    """Independent reference: (largest α ≤ 1 with α w feasible, least fuel at α w)."""
+    """Independent reference: (largest α ≤ 1 with α w feasible, least fuel at α w), HiGHS
+    with feasibility tolerances tightened from its default 1e-7 (which alone can move α by
+    more than the 1e-7 the test allows)."""
+    tight = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
     n = wm.shape[1]
     c = np.zeros(n + 1)
     c[-1] = -1.0
     res = linprog(
         c, A_eq=np.hstack((wm, -w[:, None])), b_eq=np.zeros(3),
-        bounds=[*[(0, f) for f in fmax], (0, 1)], method="highs",
+        bounds=[*[(0, f) for f in fmax], (0, 1)], method="highs", options=tight,
     )
     alpha = res.x[-1]
     fuel = linprog(
         np.ones(n), A_eq=wm, b_eq=alpha * w * (1 - 1e-9), bounds=[(0, f) for f in fmax],
-        method="highs",
+        method="highs", options=tight,
     ).fun
     return alpha, fuel
 
