@@ -4,7 +4,9 @@ Peers measured in the same run:
 
 - the kernel (numba) against its numpy reference (`advance_reference`), flat and default floor;
 - a whole `flatfloor run coast` (CLI process: start-up, sensors, outputs included) against the
-  same run with the numpy reference kernel swapped in.
+  same run with the numpy reference kernel swapped in;
+- a whole 2 h `flatfloor run coast` (the 1000x real-time target) against the 200 s run of the
+  same command (the ratio of their real-time factors).
 
 Run: `.venv/bin/python benchmarks/bench_plant.py`
 """
@@ -25,6 +27,7 @@ from flatfloor.sim import kernel
 from flatfloor.sim.floor import FloorMap, load_floor
 
 SIM_S = 200.0
+LONG_S = 7200.0  # the long coast of bench_cli: 2 h simulated, the fixed cost amortised
 N_REF = 4000  # steps of the slow numpy reference, extrapolated
 
 
@@ -119,6 +122,16 @@ def bench_cli() -> None:
             print(
                 f"  {floor:8s} wall {t:.3f} s = {SIM_S / t:6.0f}x real time | "
                 f"numpy-kernel peer {SIM_S / t_peer:5.1f}x | ratio {t_peer / t:5.0f}x"
+            )
+            # the 2 h coast, the same command; its peer is the 200 s run just measured: the
+            # ratio of the real-time factors is what amortising the fixed cost gains
+            long = [a.replace(f"scenario.duration={SIM_S}", f"scenario.duration={LONG_S}")
+                    for a in cmd]
+            t_long = best_of(lambda c=long: subprocess.run(c, check=True, capture_output=True))
+            print(
+                f"  {floor:8s} 2 h: wall {t_long:.3f} s = {LONG_S / t_long:6.0f}x real time "
+                f"(target 1000x: {'met' if LONG_S / t_long >= 1000 else 'not met'}) | "
+                f"200 s run {SIM_S / t:5.0f}x | ratio {(LONG_S / t_long) / (SIM_S / t):5.1f}x"
             )
     t_help = best_of(
         lambda: subprocess.run([sys.executable, "-m", "flatfloor.cli", "--help"],

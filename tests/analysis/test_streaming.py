@@ -137,6 +137,23 @@ def test_timeseries_writer_bytes_do_not_depend_on_blocks(tmp_path) -> None:
     np.testing.assert_array_equal(cols["f7"], r.u[:, 8])
 
 
+def test_timeseries_written_by_a_thread_is_the_same(tmp_path) -> None:
+    import threading
+
+    r = random_result(2500)
+    write_timeseries(tmp_path / "whole.csv", r)
+    w = TimeseriesWriter(tmp_path / "thread.csv", r.n_thrusters, background=True)
+    for b in blocks(r, [1, 1000, 1001, 2000]):
+        w.add(b)
+    w.close()
+    assert (tmp_path / "thread.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+    w = TimeseriesWriter(tmp_path / "gone.csv", r.n_thrusters, background=True)
+    w.add(r)
+    w.abort()
+    assert not (tmp_path / "gone.csv").exists()
+    assert not any(t.name == "timeseries" for t in threading.enumerate())
+
+
 def test_timeseries_writer_abort_leaves_nothing(tmp_path) -> None:
     w = TimeseriesWriter(tmp_path / "ts.csv", 8)
     w.add(random_result(10))
@@ -171,3 +188,58 @@ def test_long_run_thinned_in_memory_complete_on_disk(tmp_path, monkeypatch) -> N
     assert (tmp_path / "rep" / "metrics.json").read_bytes() == (thin / "metrics.json").read_bytes()
     assert (thin / "report.html").stat().st_size > 0
     assert len(list((thin / "figures").glob("*.png"))) == 6
+
+
+def _python_csv(table: np.ndarray) -> str:
+    return "".join(",".join(map(repr, row)) + "\n" for row in table.tolist())
+
+
+SPECIAL_FLOATS = [
+    0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, -5e-324, 2.2250738585072014e-308,
+    2.225073858507201e-308, 1.7976931348623157e308, 1e16, 1e15, 9999999999999998.0, 1e-4,
+    1e-5, 0.1, 1 / 3, 1e22, 1e23, 123456789012345678.0, 12.3, 1.5e-05, 1e100, 1e-100, 0.5,
+]
+
+
+def test_compiled_csv_is_python_repr() -> None:
+    """The compiled formatter writes the bytes of ``repr``: special values, powers of two
+    and ten and their neighbours, integers, random bit patterns (subnormals included)."""
+    from flatfloor.io.floatrepr import csv_text
+
+    rng = np.random.default_rng(11)
+    p2 = np.ldexp(1.0, np.arange(-1074, 1024))
+    p10 = np.array([float(f"1e{k}") for k in range(-323, 309)])
+    values = np.concatenate([
+        SPECIAL_FLOATS, p2, -p2, np.ldexp(3.0, np.arange(-1074, 1022)), p10,
+        np.nextafter(p2, 0), np.nextafter(p2, np.inf), np.nextafter(p10, 0),
+        np.nextafter(p10, np.inf), np.arange(0, 3000.0), np.arange(3000) / 10,
+        rng.integers(0, 2**63, 200_000, dtype=np.int64).view(np.float64),
+        (rng.integers(0, 2**63, 50_000, dtype=np.int64) | np.int64(-2**63)).view(np.float64),
+        rng.integers(0, 2**52, 50_000, dtype=np.int64).view(np.float64),
+        rng.standard_normal(50_000) * 10.0 ** rng.integers(-30, 30, 50_000),
+    ])
+    values = values[: len(values) // 7 * 7].reshape(-1, 7)
+    assert csv_text(values) == _python_csv(values)
+    assert csv_text(np.zeros((0, 3))) == ""
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=40))
+def test_compiled_csv_is_python_repr_of_any_floats(values: list[float]) -> None:
+    from flatfloor.io.floatrepr import csv_text
+
+    table = np.array(values, dtype=float).reshape(1, -1)
+    assert csv_text(table) == _python_csv(table)
+    assert csv_text(table.T) == _python_csv(table.T)
+
+
+def test_timeseries_is_the_same_with_and_without_the_compiler(tmp_path, monkeypatch) -> None:
+    import flatfloor.io.outputs as outputs
+
+    r = random_result(1200)
+    r.x[5, 2] = -0.0
+    monkeypatch.setattr(outputs, "_compiler_loaded", lambda: True)
+    write_timeseries(tmp_path / "compiled.csv", r)
+    monkeypatch.setattr(outputs, "_compiler_loaded", lambda: False)
+    write_timeseries(tmp_path / "python.csv", r)
+    assert (tmp_path / "compiled.csv").read_bytes() == (tmp_path / "python.csv").read_bytes()

@@ -213,6 +213,82 @@ def test_a_crash_keeps_the_chunks_written_so_far(tmp_path):
     log.close()
 
 
+def test_writer_functions_and_write_make_the_same_log(tmp_path):
+    """A topic's ``writer()`` (the run's per-message path) and ``write()`` number, index and
+    count the messages alike, across chunks: the independent reader sees the same records
+    and its summary (statistics, chunk and message indexes) agrees."""
+    from mcap.reader import make_reader
+
+    msgs = [(f"/t{k % 3}", k * 1000 + (k % 5) * 7, bytes([k % 251]) * (20 + k % 90))
+            for k in range(3000)]
+    paths = {}
+    for way in ("write", "writer"):
+        path = paths[way] = tmp_path / f"{way}.mcap"
+        log = McapLog(path, chunk_size=5000)
+        for topic, t, data in msgs:
+            if way == "write":
+                log.write(topic, "flatfloor_msgs/WheelCommand", data, t, t + 1)
+            else:
+                log.writer(topic, "flatfloor_msgs/WheelCommand")(data, t, t + 1)
+        assert log.counts() == {f"/t{i}": ("flatfloor_msgs/WheelCommand", 1000) for i in range(3)}
+        log.close()
+    records = {}
+    for way, path in paths.items():
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            assert summary.statistics.message_count == 3000
+            assert sorted(summary.statistics.channel_message_counts.values()) == [1000] * 3
+            assert len(summary.chunk_indexes) > 10
+            assert summary.statistics.message_start_time == 0
+            assert summary.statistics.message_end_time == msgs[-1][1]
+            records[way] = [(c.topic, m.sequence, m.log_time, m.publish_time, m.data)
+                            for _, c, m in reader.iter_messages(log_time_order=False)]
+            by_index = [(c.topic, m.sequence, m.log_time)
+                        for _, c, m in reader.iter_messages(log_time_order=True)]
+        assert len(by_index) == 3000 and [r[2] for r in by_index] == sorted(r[2] for r in by_index)
+    assert records["write"] == records["writer"]
+    assert [r[1] for r in records["writer"] if r[0] == "/t1"] == list(range(1000))
+
+
+def test_chunks_written_by_the_thread_are_the_same_bytes():
+    """The background writer writes the file the foreground one does, and what goes wrong in
+    its thread is raised in the caller's."""
+    import io
+
+    from flatfloor.io.mcap_log import McapWriter
+
+    files = {}
+    for background in (False, True):
+        f = files[background] = io.BytesIO()
+        w = McapWriter(f, chunk_size=3000, background=background)
+        w.register_schema(1, "s", "ros2msg", b"int32 a")
+        w.register_channel(1, 1, "/a", "cdr")
+        add = w.channel_adder(1)
+        for k in range(5000):
+            add(bytes([k % 256]) * (k % 40), k, k)
+        w.add_metadata("m", {"k": "v"})
+        w.finish()
+    assert files[True].getvalue() == files[False].getvalue()
+
+    class Full(io.RawIOBase):
+        def write(self, b):
+            raise OSError(28, "No space left on device")
+
+    w = McapWriter(io.BytesIO(), chunk_size=100, background=True)
+    w.register_schema(1, "s", "ros2msg", b"")
+    w.register_channel(1, 1, "/a", "cdr")
+    w._f = Full()
+    add = w.channel_adder(1)
+    with pytest.raises(OSError, match="No space"):
+        for k in range(100):
+            add(bytes(50), k, k)
+        w.finish()
+    with pytest.raises(OSError, match="No space"):
+        w.stop()  # the thread has ended; the failure stays
+    assert w._thread is None
+
+
 def test_read_log_errors_name_the_file(tmp_path):
     bad = tmp_path / "x.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\x01" + (1000).to_bytes(8, "little") + b"abc")

@@ -101,3 +101,35 @@ def test_sensors_are_seeded_conforming_nodes():
         m2.measure(state["state"]).as_vector().tolist()
     )
     assert seconds_to_ns(0.1) == m1.period_ns
+
+
+@pytest.mark.parametrize("dropout", [0.0, 0.3])
+def test_noise_is_one_draw_per_sample_in_order(dropout):
+    """The sensors draw their noise in batches (without dropouts): the numbers, in order,
+    are those of one draw per sample, and a reset starts them again."""
+    cfg = load_config(overrides=[
+        f"sensors.dropout_probability={dropout}", "sensors.sigma_position=1.0",
+        "sensors.sigma_velocity=1.0", "sensors.sigma_angular_velocity=1.0",
+        "sensors.sigma_wheel=1.0"]).sensors
+    mocap = MotionCapture(cfg, np.random.default_rng(5))
+    enc = WheelEncoderSensor(cfg, np.random.default_rng(6))
+    ref_m, ref_e = np.random.default_rng(5), np.random.default_rng(6)
+    for _ in range(2):
+        mocap.reset(0)
+        enc.reset(0)
+        ref_m.bit_generator.state = np.random.default_rng(5).bit_generator.state
+        ref_e.bit_generator.state = np.random.default_rng(6).bit_generator.state
+        for k in range(700):  # more than a batch
+            t = k * mocap.period_ns
+            state = PlatformState(t, np.zeros(7))
+            out = mocap.step(t, {"state": state})
+            n = ref_m.standard_normal(6)
+            kept = dropout == 0 or not ref_m.random() < dropout
+            assert bool(out) == kept
+            if kept:
+                pose = out["pose"]
+                assert pose.position.tolist() == n[:2].tolist()
+                assert pose.velocity.tolist() == n[3:5].tolist()
+                assert pose.angular_velocity == n[5]
+            speed = enc.step(t, {"state": state})["speed"].speed
+            assert speed == ref_e.standard_normal()

@@ -12,7 +12,7 @@ import numpy as np
 from flatfloor.analysis.result import SimResult
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Sequence
 
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -201,9 +201,14 @@ def decimated(result: SimResult, max_points: int = 2048) -> SimResult:
                      result.y[sel], u, result.meta)
 
 
-def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = None
-                 ) -> list[Path]:
-    """Write the run's figures as PNG into ``out_dir`` (created); return their paths."""
+RUN_FIGURES = ("ground_track", "coordinates", "velocities", "wheel", "errors", "thrusters")
+"""The figures of a run (:func:`save_figures`), in order."""
+
+
+def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = None,
+                 names: Sequence[str] = RUN_FIGURES) -> list[Path]:
+    """Write the run's figures (those of ``names``, of :data:`RUN_FIGURES`) as PNG into
+    ``out_dir`` (created); return their paths."""
     import os
     import tempfile
 
@@ -220,6 +225,10 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
         "errors": lambda: plot_errors(lines),
         "thrusters": lambda: plot_thrusters(lines).figure,
     }
+    unknown = set(names) - set(plots)
+    if unknown:
+        raise ValueError(f"no figure named {sorted(unknown)[0]!r}")
+    plots = {name: plots[name] for name in names}
     paths = []
     for name, plot in plots.items():  # one at a time: a figure is freed once it is saved
         fig = plot()

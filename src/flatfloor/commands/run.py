@@ -120,6 +120,7 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
 
 
 def run_run(args: argparse.Namespace) -> int:
+    from flatfloor.analysis.figure_worker import FigureWorker
     from flatfloor.errors import FlatfloorError
     from flatfloor.io.config import config_to_dict, load_config
     from flatfloor.io.mcap_log import McapLog, TopicLogger, start_metadata
@@ -179,13 +180,17 @@ def run_run(args: argparse.Namespace) -> int:
             live.pace(t_ns)
 
     logger = TopicLogger([log] if live is None else [log, live],
-                         period_from_rate(cfg.controller.rate), on_sample=on_sample)
+                         period_from_rate(cfg.controller.rate),
+                         on_sample=on_sample if progress.enabled or live is not None else None)
     # In one process the samples stream to timeseries.csv, the metrics and a bounded keeper
     # as the run goes (memory does not grow with the run); a multi-process run hands over
     # every sample at its end.
     streamed = cfg.sim.runtime.type != "zenoh"
     stream = run_stream(args.scenario, cfg, keep=KEEP_SAMPLES, timeseries=out / "timeseries.csv",
                         consumers=[logger.log_reference])
+    # the figures' process: it imports matplotlib while the run goes (None: in-process)
+    figure_worker = FigureWorker.start()
+    complete = False
     try:
         outcome = run_scenario(args.scenario, cfg, floor, on_tick=logger, stream=stream)
         if not streamed:
@@ -198,6 +203,7 @@ def run_run(args: argparse.Namespace) -> int:
             "plan_time_s": repr(m["plan_time_s"]),
             "sample_period_s": repr(period_from_rate(cfg.controller.rate) / 1e9),
         })
+        complete = True
     except NodeFailure as e:  # a node of a multi-process run was lost: keep what ran
         log.add_metadata("flatfloor.run", {"status": f"stopped ({e})"})
         log.close()
@@ -221,20 +227,30 @@ def run_run(args: argparse.Namespace) -> int:
         progress.stop()
         if live is not None:
             live.close()
-    events = outcome.result.meta.get("events", [])
-    log.add_metadata("flatfloor.events", {"json": json.dumps(events)})
-    log.close()
-    partial.replace(out / LOG_NAME)
+        if not complete and figure_worker is not None:
+            figure_worker.close()
+    try:
+        events = outcome.result.meta.get("events", [])
+        log.add_metadata("flatfloor.events", {"json": json.dumps(events)})
+        log.close()
+        partial.replace(out / LOG_NAME)
 
-    if streamed:
-        stream.close()
-    else:
-        write_timeseries(out / "timeseries.csv", outcome.result)
-    write_json(out / "metrics.json", outcome.metrics)
-    write_json(out / "events.json", events)
-    from flatfloor.analysis.figures import save_figures
+        if streamed:
+            stream.close()
+        else:
+            write_timeseries(out / "timeseries.csv", outcome.result)
+        write_json(out / "metrics.json", outcome.metrics)
+        write_json(out / "events.json", events)
+        limit = cfg.plant.wheel_speed_limit
+        if figure_worker is not None:
+            paths = figure_worker.save(outcome.result, out / "figures", limit)
+        else:
+            from flatfloor.analysis.figures import save_figures
 
-    paths = save_figures(outcome.result, out / "figures", cfg.plant.wheel_speed_limit)
+            paths = save_figures(outcome.result, out / "figures", limit)
+    finally:
+        if figure_worker is not None:
+            figure_worker.close()
     _write_report(args.scenario, cfg, config, outcome, out, paths, floor, log.counts())
     written = ["metrics.json", "timeseries.csv", "events.json", LOG_NAME, "figures/*.png",
                "report.html"]

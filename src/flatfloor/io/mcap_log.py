@@ -14,8 +14,9 @@ A log holds every topic of a run as CDR messages with ``ros2msg`` schemas (the t
 
 The file opens in Foxglove, PlotJuggler and ``ros2 bag`` (``flatfloor_msgs`` from
 ``flatfloor/msg/``). Messages go into zstd-compressed chunks of ``chunk_size`` bytes, and each
-finished chunk is written straight to the file (unbuffered), so a run that crashes leaves a log
-that holds everything up to its last chunk.
+finished chunk is written straight to the file (unbuffered; compressed and written by a thread
+while the run goes on, at most two chunks behind), so a run that crashes leaves a log that
+holds everything up to its last chunks.
 
 Timestamps: a message's log time is when it was published on the executor's clock (a
 motion-capture sample: when it was delivered; its ``header.stamp`` is when it was taken);
@@ -26,8 +27,10 @@ from __future__ import annotations
 
 import json
 import platform as _platform
+import queue
 import struct
 import sys
+import threading
 import time
 import zlib
 from collections.abc import Callable, Iterable, Mapping
@@ -50,6 +53,8 @@ TF_TOPIC = "/tf"
 PATH_TOPIC = "/planner/path"
 STATS_TOPIC = "/plant/stats"
 DEFAULT_CHUNK_SIZE = 256 * 1024
+ZSTD_LEVEL = 1
+"""zstd level of the chunks."""
 FLUSH_INTERVAL_S = 1.0
 """A chunk in progress is also written out after this much wall time (slow, live runs)."""
 
@@ -74,7 +79,9 @@ def versions() -> dict[str, str]:
 
 
 class Sink(Protocol):
-    """Where encoded messages go (the MCAP file, the live view)."""
+    """Where encoded messages go (the MCAP file, the live view). A sink may also have
+    ``writer(topic, type_name)`` returning ``add(data, log_time_ns, publish_time_ns)`` for one
+    topic (as :meth:`McapLog.writer`), which :class:`TopicLogger` then uses."""
 
     def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int,
               publish_time_ns: int) -> None: ...
@@ -118,18 +125,28 @@ class McapWriter:
     chunk_size : uncompressed bytes per chunk
     compression : "zstd" or "" (none)
     profile, library : the header's fields
+    background : compress and write finished chunks in a thread (zstd and the CRC release
+        the GIL: a run's loop goes on meanwhile); at most one chunk waits while another is
+        written, and metadata, :meth:`drain` and :meth:`finish` wait for both
     """
 
     def __init__(self, file: Any, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = "zstd", profile: str = PROFILE, library: str = "") -> None:
+                 compression: str = "zstd", profile: str = PROFILE, library: str = "",
+                 background: bool = False) -> None:
         self._f = file
+        self.background = background
+        self._jobs: queue.Queue[tuple[bytes, int, int, list[tuple[int, list[int]]]] | None]
+        self._jobs = queue.Queue(maxsize=1)
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
         self.chunk_size = int(chunk_size)
         self.compression = compression
         if compression == "zstd":
             import zstandard
 
+            # level 1: twice as fast as the default 3 on a run's chunks, and as small
             self._compress: Callable[[bytes], bytes] | None = zstandard.ZstdCompressor(
-                level=3).compress
+                level=ZSTD_LEVEL).compress
         elif compression == "":
             self._compress = None
         else:
@@ -138,11 +155,11 @@ class McapWriter:
         self._schemas: dict[int, bytes] = {}
         self._channels: dict[int, bytes] = {}
         self._pending: list[bytes] = []  # schema/channel records for the next chunk
+        # The chunk in progress and each channel's message index in it ([log time, offset,
+        # …]): kept and emptied in place by flush(), so that a channel's adder holds them.
         self._chunk = bytearray()
-        self._index: dict[int, list[int]] = {}  # channel → [log time, offset, …]
-        self._chunk_msgs = 0
-        self._chunk_start = 0
-        self._chunk_end = 0
+        self._index: dict[int, list[int]] = {}
+        self._in_chunk: list[int] = []  # channels with messages in the chunk, first use order
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
         self._counts: dict[int, int] = {}
@@ -172,66 +189,157 @@ class McapWriter:
         self._channels[channel_id] = rec
         self._pending.append(rec)
         self._counts[channel_id] = 0
+        self._index[channel_id] = []
+
+    def _take_pending(self) -> None:
+        """Put the schema and channel records registered since into the chunk."""
+        for rec in self._pending:
+            self._chunk += rec
+        self._pending.clear()
 
     def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int,
                     data: bytes) -> None:
-        chunk = self._chunk
+        """Add one message of a registered channel to the chunk in progress."""
         if self._pending:
-            for rec in self._pending:
-                chunk += rec
-            self._pending.clear()
-        idx = self._index.get(channel_id)
-        if idx is None:
-            idx = self._index[channel_id] = []
-        idx.append(log_time)
-        idx.append(len(chunk))
+            self._take_pending()
+        chunk = self._chunk
+        idx = self._index[channel_id]
+        if not idx:
+            self._in_chunk.append(channel_id)
+        idx += (log_time, len(chunk))
         chunk += _MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + len(data), channel_id, sequence,
                                     log_time, publish_time)
         chunk += data
-        if self._chunk_msgs == 0:
-            self._chunk_start = self._chunk_end = log_time
-        elif log_time < self._chunk_start:
-            self._chunk_start = log_time
-        elif log_time > self._chunk_end:
-            self._chunk_end = log_time
-        self._chunk_msgs += 1
-        self._counts[channel_id] += 1
         if len(chunk) >= self.chunk_size:
             self.flush()
 
+    def channel_adder(self, channel_id: int, first_sequence: int = 0
+                      ) -> Callable[[bytes, int, int], None]:
+        """``add(data, log_time, publish_time)``: :meth:`add_message` for one registered
+        channel, numbering its messages from ``first_sequence`` (the per-message path of a
+        run's log: the channel's index, the chunk and the header's struct are bound once)."""
+        chunk = self._chunk
+        idx = self._index[channel_id]
+        in_chunk = self._in_chunk
+        pending = self._pending
+        take_pending = self._take_pending
+        head = _MESSAGE_HEAD.pack
+        chunk_size = self.chunk_size
+        flush = self.flush
+        seq = first_sequence
+
+        def add(data: bytes, log_time: int, publish_time: int) -> None:
+            nonlocal seq, chunk, idx
+            if pending:
+                take_pending()
+            if not idx:
+                in_chunk.append(channel_id)
+            idx += (log_time, len(chunk))
+            chunk += head(_OP_MESSAGE, 22 + len(data), channel_id, seq, log_time,
+                          publish_time)
+            chunk += data
+            seq += 1
+            if len(chunk) >= chunk_size:
+                flush()
+
+        return add
+
+    def message_counts(self) -> dict[int, int]:
+        """Messages added so far per channel (written or in the chunk in progress)."""
+        return {cid: n + len(self._index[cid]) // 2 for cid, n in self._counts.items()}
+
     def flush(self) -> None:
-        """Write out the chunk in progress (if it holds a message)."""
-        if not self._chunk_msgs:
+        """Write out the chunk in progress (if it holds a message); with ``background``,
+        hand it to the writing thread."""
+        if not self._in_chunk:
             return
         raw = bytes(self._chunk)
+        self._chunk.clear()
+        lists = []
+        messages = 0
+        for cid in self._in_chunk:
+            entries = self._index[cid]
+            lists.append((cid, entries.copy()))
+            self._counts[cid] += len(entries) // 2
+            messages += len(entries) // 2
+            entries.clear()
+        self._in_chunk.clear()
+        start = min(min(entries[0::2]) for _, entries in lists)
+        end = max(max(entries[0::2]) for _, entries in lists)
+        if self._start_time is None or start < self._start_time:
+            self._start_time = start
+        self._end_time = max(self._end_time, end)
+        self._message_count += messages
+        if not self.background:
+            self._write_chunk(raw, start, end, lists)
+            return
+        self._raise_error()
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._writing, name="mcap-chunks",
+                                            daemon=True)
+            self._thread.start()
+        self._jobs.put((raw, start, end, lists))
+
+    def _write_chunk(self, raw: bytes, start: int, end: int,
+                     lists: list[tuple[int, list[int]]]) -> None:
+        """Compress one chunk and write it with its message indexes (one write)."""
         body = raw if self._compress is None else self._compress(raw)
         chunk_rec = _record(_OP_CHUNK, struct.pack(
-            "<QQQI", self._chunk_start, self._chunk_end, len(raw), zlib.crc32(raw))
+            "<QQQI", start, end, len(raw), zlib.crc32(raw))
             + _s(self.compression) + struct.pack("<Q", len(body)) + body)
         chunk_offset = self._pos
         out = bytearray(chunk_rec)
         index_offsets = []
-        for cid, entries in self._index.items():
+        for cid, entries in lists:
             index_offsets.append((cid, chunk_offset + len(out)))
             n = len(entries)
             out += _record(_OP_MESSAGE_INDEX, struct.pack(f"<HI{n}Q", cid, n * 8, *entries))
         offsets = b"".join(struct.pack("<HQ", c, o) for c, o in index_offsets)
         self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, struct.pack(
-            "<QQQQ", self._chunk_start, self._chunk_end, chunk_offset, len(chunk_rec))
+            "<QQQQ", start, end, chunk_offset, len(chunk_rec))
             + struct.pack("<I", len(offsets)) + offsets
             + struct.pack("<Q", len(out) - len(chunk_rec)) + _s(self.compression)
             + struct.pack("<QQ", len(body), len(raw))))
         self._write(out)
-        if self._start_time is None or self._chunk_start < self._start_time:
-            self._start_time = self._chunk_start
-        self._end_time = max(self._end_time, self._chunk_end)
-        self._message_count += self._chunk_msgs
-        self._chunk = bytearray()
-        self._index = {}
-        self._chunk_msgs = 0
+
+    def _writing(self) -> None:
+        """The writing thread: chunks in order until the ``None`` that ends it."""
+        while True:
+            job = self._jobs.get()
+            try:
+                if job is None:
+                    return
+                if self._error is None:
+                    self._write_chunk(*job)
+            except BaseException as e:  # noqa: BLE001 - raised in the caller's thread
+                self._error = e
+            finally:
+                self._jobs.task_done()
+
+    def _raise_error(self) -> None:
+        """Raise what went wrong in the writing thread (again at every later call: the
+        chunks after it are not written)."""
+        if self._error is not None:
+            raise self._error
+
+    def drain(self) -> None:
+        """Wait until every chunk handed to the writing thread is written (and raise what
+        went wrong there, if anything)."""
+        if self._thread is not None:
+            self._jobs.join()
+        self._raise_error()
+
+    def stop(self) -> None:
+        """Write what is queued and end the writing thread (idempotent)."""
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join()
+            self._thread = None
+        self._raise_error()
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A metadata record, written at once (outside the chunks)."""
+        self.drain()
         rec = _record(_OP_METADATA, _s(name) + _map(data))
         self._metadata_indexes.append(_record(_OP_METADATA_INDEX, struct.pack(
             "<QQ", self._pos, len(rec)) + _s(name)))
@@ -239,7 +347,10 @@ class McapWriter:
 
     def finish(self) -> None:
         """Write the last chunk, the data end, the summary and the footer."""
-        self.flush()
+        try:
+            self.flush()
+        finally:
+            self.stop()
         if self._pending:  # registered but never used: still in the data section
             for rec in self._pending:
                 self._write(rec)
@@ -282,10 +393,12 @@ class McapLog:
     path : the file (created or replaced)
     chunk_size : uncompressed bytes per chunk
     compression : "zstd" or "none"
+    background : finished chunks are compressed and written by a thread (see
+        :class:`McapWriter`); :meth:`close` waits for them
     """
 
     def __init__(self, path: str | Path, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = "zstd") -> None:
+                 compression: str = "zstd", background: bool = True) -> None:
         import flatfloor
 
         self.path = Path(path)
@@ -296,11 +409,12 @@ class McapLog:
             raise LogError(f"{self.path}: cannot write the log ({e.strerror or e})") from None
         self._writer = McapWriter(self._file, chunk_size,
                                   "" if compression == "none" else compression,
-                                  PROFILE, f"flatfloor {flatfloor.__version__}")
+                                  PROFILE, f"flatfloor {flatfloor.__version__}",
+                                  background=background)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._channel_schema: dict[int, int] = {}
-        self._seq: dict[int, int] = {}
+        self._adders: dict[str, Callable[[bytes, int, int], None]] = {}
         self._last_flush = time.monotonic()
         self.closed = False
 
@@ -318,18 +432,25 @@ class McapLog:
             self._writer.register_channel(cid, sid, topic, rt.MESSAGE_ENCODING)
             self._channels[topic] = cid
             self._channel_schema[cid] = sid
-            self._seq[cid] = 0
+            self._adders[topic] = self._writer.channel_adder(cid)
         return cid
+
+    def writer(self, topic: str, type_name: str) -> Callable[[bytes, int, int], None]:
+        """``add(data, log_time_ns, publish_time_ns)``: :meth:`write` for one topic (its
+        channel registered now if new), without the per-message look-ups."""
+        add = self._adders.get(topic)
+        if add is None:
+            self.channel(topic, type_name)
+            add = self._adders[topic]
+        return add
 
     def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int,
               publish_time_ns: int) -> None:
         """Add one encoded message."""
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self.channel(topic, type_name)
-        seq = self._seq[cid]
-        self._seq[cid] = seq + 1
-        self._writer.add_message(cid, seq, log_time_ns, publish_time_ns, data)
+        add = self._adders.get(topic)
+        if add is None:
+            add = self.writer(topic, type_name)
+        add(data, log_time_ns, publish_time_ns)
 
     def write_message(self, topic: str, msg: Message, log_time_ns: int | None = None) -> None:
         """Encode and add one flatfloor message (log time defaults to its stamp)."""
@@ -344,9 +465,10 @@ class McapLog:
     def counts(self) -> dict[str, tuple[str, int]]:
         """What was logged: topic → (ROS 2 type, messages)."""
         types = {sid: name for name, sid in self._schemas.items()}
+        counts = self._writer.message_counts()
         out = {}
         for topic, cid in sorted(self._channels.items()):
-            out[topic] = (types[self._channel_schema[cid]], self._seq[cid])
+            out[topic] = (types[self._channel_schema[cid]], counts[cid])
         return out
 
     def maybe_flush(self) -> None:
@@ -371,15 +493,23 @@ class McapLog:
 # ----------------------------------------------------------------------------- run logging
 
 
+Emit = Callable[[bytes, int, int], None]
+"""``emit(data, log_time_ns, publish_time_ns)``: one encoded message of one topic to every
+sink."""
+
+
 @dataclass(slots=True)
 class _Handler:
     """How one topic is logged: its ROS 2 type, encoder (None: not logged), whether every new
-    message is logged, and a standard view to log with it."""
+    message is logged, a standard view to log with it, where its messages go (set at the
+    first one, which registers the topic with the sinks) and the last message logged."""
 
     type_name: str
     encode: Callable[[Message], bytes] | None
     every: bool
     view: Callable[[Any, int], None] | None = None
+    emit: Emit | None = None
+    last: Message | None = None
 
 
 class TopicLogger:
@@ -390,6 +520,9 @@ class TopicLogger:
     stamp falls on the sampling period (the controller's), every motion-capture sample, the
     truth's ``/tf``, the planned path once, and the plant's actuator statistics
     (``/plant/stats``, from a node named ``plant`` that has ``stats``) at every sample.
+
+    A sink that has ``writer(topic, type_name)`` (an :class:`McapLog`) is written through
+    the function it returns for each topic, without the look-ups of ``write`` per message.
 
     Parameters
     ----------
@@ -411,19 +544,41 @@ class TopicLogger:
         self.period = int(sample_period_ns)
         self.every_sample = frozenset(every_sample)
         self.on_sample = on_sample
-        self._writes = [s.write for s in self.sinks]
         self._flushes = [f for f in (getattr(s, "maybe_flush", None) for s in self.sinks) if f]
-        self._last: dict[str, Message] = {}
         self._handlers: dict[str, _Handler] = {}
+        self._emits: dict[str, Emit] = {}
         self._stats_node: Any = None
         self._last_stats: tuple[float, float, float] | None = None
         self._executor: Executor | None = None
         self.skipped_topics: set[str] = set()
         """Topics whose message type has no ROS 2 mapping (not logged)."""
 
+    def _emitter(self, topic: str, type_name: str) -> Emit:
+        """The emit function of a topic (its channel registered with every sink now)."""
+        emit = self._emits.get(topic)
+        if emit is not None:
+            return emit
+        adds: list[Emit] = []
+        for sink in self.sinks:
+            writer = getattr(sink, "writer", None)
+            if writer is not None:
+                adds.append(writer(topic, type_name))
+            else:
+                adds.append(lambda data, lt, st, w=sink.write: w(topic, type_name, data, lt, st))
+        if len(adds) == 1:
+            emit = adds[0]
+        else:
+            def emit(data: bytes, log_time: int, stamp: int) -> None:
+                for add in adds:
+                    add(data, log_time, stamp)
+        self._emits[topic] = emit
+        return emit
+
     def _emit(self, topic: str, type_name: str, data: bytes, log_time: int, stamp: int) -> None:
-        for write in self._writes:
-            write(topic, type_name, data, log_time, stamp)
+        emit = self._emits.get(topic)
+        if emit is None:
+            emit = self._emitter(topic, type_name)
+        emit(data, log_time, stamp)
 
     def _handler(self, topic: str, msg: Message) -> _Handler:
         try:
@@ -433,13 +588,25 @@ class TopicLogger:
             h = _Handler("", None, False)
             self.skipped_topics.add(topic)
         if topic == "/truth/state" and isinstance(msg, PlatformState):
-            h.view = lambda m, lt: self._emit(TF_TOPIC, "tf2_msgs/TFMessage", rt.tf_message(m),
-                                              m.stamp_ns, m.stamp_ns)
+            h.view = self._tf_view()
         elif topic == "/planner/trajectory":
             h.view = lambda m, lt: self._emit(PATH_TOPIC, "nav_msgs/Path",
                                               rt.path_message(m), lt, m.stamp_ns)
         self._handlers[topic] = h
         return h
+
+    def _tf_view(self) -> Callable[[Any, int], None]:
+        """Logs ``/tf`` of a truth state (its channel registered at the first)."""
+        tf_message = rt.tf_message
+        emit: Emit | None = None
+
+        def view(m: PlatformState, log_time: int) -> None:
+            nonlocal emit
+            if emit is None:
+                emit = self._emitter(TF_TOPIC, "tf2_msgs/TFMessage")
+            emit(tf_message(m), m.stamp_ns, m.stamp_ns)
+
+        return view
 
     def __call__(self, t_ns: int, executor: Executor) -> None:
         if self._executor is None:
@@ -448,23 +615,26 @@ class TopicLogger:
                 if node.name == "plant" and hasattr(node, "stats"):
                     self._stats_node = node
         period = self.period
-        last = self._last
         handlers = self._handlers
-        writes = self._writes
         for topic, msg in executor.topics.items():
-            if msg is None or last.get(topic) is msg:
+            if msg is None:
                 continue
-            h = handlers.get(topic) or self._handler(topic, msg)
+            h = handlers.get(topic)
+            if h is None:
+                h = self._handler(topic, msg)
+            elif h.last is msg:
+                continue
             stamp = msg.stamp_ns
             if stamp % period and not h.every:
                 continue
-            last[topic] = msg
+            h.last = msg
             if h.encode is None:
                 continue
-            data = h.encode(msg)
+            emit = h.emit
+            if emit is None:
+                emit = h.emit = self._emitter(topic, h.type_name)
             log_time = stamp if stamp > t_ns else t_ns
-            for write in writes:
-                write(topic, h.type_name, data, log_time, stamp)
+            emit(h.encode(msg), log_time, stamp)
             if h.view is not None:
                 h.view(msg, log_time)
         sample = t_ns % period == 0
@@ -481,6 +651,8 @@ class TopicLogger:
         if node is None:
             return
         st = node.stats
+        if (st.impulse_Ns, st.valve_open_s, st.wheel_saturated_s) == self._last_stats:
+            return  # (every sample: compared before the floats are made)
         values = (float(st.impulse_Ns), float(st.valve_open_s), float(st.wheel_saturated_s))
         if values == self._last_stats:
             return
@@ -496,13 +668,14 @@ class TopicLogger:
     def log_reference(self, result: SimResult, topic: str = "/controller/reference") -> None:
         """Log the result's reference on ``topic`` if the run published none there (``coast``
         computes its reference after the run)."""
-        if topic in self._last or not np.isfinite(result.x_ref[:, 0]).any():
+        h = self._handlers.get(topic)
+        if h is not None and h.last is not None or not np.isfinite(result.x_ref[:, 0]).any():
             return
         name = rt.ros_type(ReferenceState)
-        u0 = np.zeros(result.u.shape[1])
-        for t, x in zip(result.t, result.x_ref, strict=True):
-            stamp = int(round(t * 1e9))
-            self._emit(topic, name, rt.encode(ReferenceState(stamp, x, u0)), stamp, stamp)
+        stamps = [int(round(t * 1e9)) for t in result.t.tolist()]
+        encoded = rt.encode_references(stamps, result.x_ref, np.zeros(result.u.shape[1]))
+        for stamp, data in zip(stamps, encoded, strict=True):
+            self._emit(topic, name, data, stamp, stamp)
 
 
 def start_metadata(config: Mapping[str, Any], scenario: str, argv: list[str] | None = None

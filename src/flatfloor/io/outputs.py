@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import sys
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
@@ -72,14 +75,44 @@ def timeseries_table(result: SimResult) -> np.ndarray:
     )
 
 
+def csv_rows(table: np.ndarray) -> str:
+    """The rows of a 2-D float table as CSV lines of ``repr``-exact floats.
+
+    Long tables (and any once numba's compiler is loaded, as in a run: it has run the plant's
+    kernel) are formatted by the compiled :func:`flatfloor.io.floatrepr.csv_text`, the same
+    text about ten times faster; short ones by ``repr``, which needs no compiler."""
+    if table.size >= COMPILED_MIN_VALUES or _compiler_loaded():
+        from flatfloor.io.floatrepr import csv_text
+
+        return csv_text(table)
+    return "".join(",".join(map(repr, row)) + "\n" for row in table.tolist())
+
+
+COMPILED_MIN_VALUES = 300_000
+"""From this many values the compiled formatter pays for itself even in a process that has
+not loaded numba's compiler yet (≈ 0.3 s once, against ≈ 1 µs per value for ``repr``)."""
+
+
+def _compiler_loaded() -> bool:
+    """Whether numba's compiler is loaded already (a compiled function of flatfloor has
+    run), so that the compiled formatter costs only its own cached code (≈ 4 ms)."""
+    for name, attr in (("flatfloor.sim.kernel", "advance"), ("flatfloor.io.floatrepr",
+                                                           "_csv_bytes")):
+        if getattr(getattr(sys.modules.get(name), attr, None), "signatures", None):
+            return True
+    return False
+
+
 class TimeseriesWriter:
     """``timeseries.csv`` written block by block as the run goes, to a temporary name in the
     same folder; :meth:`close` renames it into place, :meth:`abort` removes it.
 
     One row per controller tick; values in SI units, ``repr``-exact floats. The bytes do not
-    depend on how the rows are split into blocks."""
+    depend on how the rows are split into blocks. With ``background`` the rows are formatted
+    and written by a thread (the compiled formatter releases the GIL, so a run goes on
+    meanwhile; at most two blocks wait), and :meth:`close` waits for it."""
 
-    def __init__(self, path: Path, n_thrusters: int) -> None:
+    def __init__(self, path: Path, n_thrusters: int, background: bool = False) -> None:
         self.path = Path(path)
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
                                    suffix=".tmp")
@@ -87,23 +120,62 @@ class TimeseriesWriter:
         self._tmp = Path(tmp)
         self._f: IO[str] | None = os.fdopen(fd, "w", newline="")
         self._f.write(",".join(timeseries_columns(n_thrusters)) + "\n")
+        self.background = background
+        self._jobs: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=2)
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     def add(self, block: SimResult) -> None:
         """Append the rows of ``block``."""
         assert self._f is not None, "the writer is closed"
-        rows = timeseries_table(block).tolist()
-        self._f.write("".join(",".join(map(repr, row)) + "\n" for row in rows))
+        if self._error is not None:
+            raise self._error
+        table = timeseries_table(block)
+        if not self.background:
+            self._f.write(csv_rows(table))
+            return
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._writing, name="timeseries",
+                                            daemon=True)
+            self._thread.start()
+        self._jobs.put(table)
+
+    def _writing(self) -> None:
+        """The writing thread: the blocks in order until the ``None`` that ends it."""
+        while True:
+            table = self._jobs.get()
+            if table is None:
+                return
+            try:
+                if self._error is None and self._f is not None:
+                    self._f.write(csv_rows(table))
+            except BaseException as e:  # noqa: BLE001 - raised in the caller's thread
+                self._error = e
+
+    def _stop(self) -> None:
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join()
+            self._thread = None
 
     def close(self) -> None:
         """Finish the file and rename it to its name."""
         if self._f is None:
             return
+        try:
+            self._stop()
+            if self._error is not None:
+                raise self._error
+        except BaseException:
+            self.abort()
+            raise
         self._f.close()
         self._f = None
         os.replace(self._tmp, self.path)
 
     def abort(self) -> None:
         """Drop the unfinished file."""
+        self._stop()
         if self._f is not None:
             self._f.close()
             self._f = None

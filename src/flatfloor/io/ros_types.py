@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
@@ -353,23 +353,22 @@ def _estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], li
 
 
 _PS_HEAD = struct.Struct(_PLATFORM_STATE.format[: -len(f"{7 + 36 + 6 + 36}d7d")] + "7d")
-_PS_ZEROS = bytes(36 * 8)
-_D6 = struct.Struct("<6d")
-_D7 = struct.Struct("<7d")
+_PS_ALL = struct.Struct(_PS_HEAD.format + "288x6d288x7d")
+"""The whole ``flatfloor_msgs/PlatformState`` of the truth in one struct: its covariances
+(zero) are pad bytes."""
+assert _PS_ALL.size == _PLATFORM_STATE.size
+_NS = 1_000_000_000
 
 
 def _enc_platform_state(m: PlatformState) -> bytes:
-    # the truth's covariances are zero: packed once (this runs every tick)
+    # the truth's covariances are zero: pad bytes of the struct (this runs every tick)
     px, py, th, vx, vy, om, ww = m.x.tolist()
     c, s = math.cos(th), math.sin(th)
-    return b"".join((
-        _PS_HEAD.pack(_ENCAPSULATION, *_stamp(m.stamp_ns), _NW, _W, _NB, _B,
-                      px, py, 0.0, 0.0, 0.0, math.sin(0.5 * th), math.cos(0.5 * th)),
-        _PS_ZEROS,
-        _D6.pack(c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0, 0.0, om),
-        _PS_ZEROS,
-        _D7.pack(px, py, th, vx, vy, om, ww),
-    ))
+    sec, nsec = divmod(int(m.stamp_ns), _NS)
+    return _PS_ALL.pack(_ENCAPSULATION, sec, nsec, _NW, _W, _NB, _B,
+                        px, py, 0.0, 0.0, 0.0, math.sin(0.5 * th), math.cos(0.5 * th),
+                        c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0, 0.0, om,
+                        px, py, th, vx, vy, om, ww)
 
 
 def _enc_state_estimate(m: StateEstimate) -> bytes:
@@ -382,21 +381,30 @@ def _enc_state_estimate(m: StateEstimate) -> bytes:
     )
 
 
+def _floats(a: Any) -> list[float]:
+    """The values of a small array (or sequence) as Python floats."""
+    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+
+
 def _enc_mocap(m: MocapPose) -> bytes:
-    sec, nsec = _stamp(m.stamp_ns)
-    w, qx, qy, qz = (float(v) for v in m.orientation)
+    sec, nsec = divmod(int(m.stamp_ns), _NS)
+    w, qx, qy, qz = _floats(m.orientation)
+    px, py = _floats(m.position)
+    vx, vy = _floats(m.velocity)
     return _MOCAP.pack(
-        _ENCAPSULATION, sec, nsec, _NW, _W,
-        float(m.position[0]), float(m.position[1]), 0.0, qx, qy, qz, w,
-        sec, nsec, _NW, _W,
-        float(m.velocity[0]), float(m.velocity[1]), 0.0, 0.0, 0.0, float(m.angular_velocity),
+        _ENCAPSULATION, sec, nsec, _NW, _W, px, py, 0.0, qx, qy, qz, w, sec, nsec, _NW, _W,
+        vx, vy, 0.0, 0.0, 0.0, float(m.angular_velocity),
     )
 
 
+_WHEEL_JOINT_B = WHEEL_JOINT.encode()
+_NJ = len(_WHEEL_JOINT_B) + 1
+
+
 def _enc_encoder(m: WheelEncoder) -> bytes:
+    sec, nsec = divmod(int(m.stamp_ns), _NS)
     return _JOINT_STATE.pack(
-        _ENCAPSULATION, *_stamp(m.stamp_ns), _NB, _B, 1, len(WHEEL_JOINT) + 1,
-        WHEEL_JOINT.encode(), 0, 1, float(m.speed), 0,
+        _ENCAPSULATION, sec, nsec, _NB, _B, 1, _NJ, _WHEEL_JOINT_B, 0, 1, float(m.speed), 0,
     )
 
 
@@ -427,6 +435,22 @@ def _enc_reference(m: ReferenceState) -> bytes:
         _ENCAPSULATION, *_stamp(m.stamp_ns), _NW, _W,
         *np.asarray(m.x, dtype=float).tolist(), float(u[0]), n, *u[1:].tolist(),
     )
+
+
+def encode_references(stamps: Sequence[int], x: NDArray[np.float64], u: NDArray[np.float64]
+                      ) -> list[bytes]:
+    """The CDR bytes of ``ReferenceState(stamps[k], x[k], u)`` for every k, as :func:`encode`
+    gives them (a reference computed after a run, logged block by block)."""
+    u = np.asarray(u, dtype=float)
+    n = len(u) - 1
+    pack = _reference_layout(n).pack
+    tail = (float(u[0]), n, *u[1:].tolist())
+    rows = np.asarray(x, dtype=float).tolist()
+    out = []
+    for stamp, row in zip(stamps, rows, strict=True):
+        sec, nsec = divmod(int(stamp), _NS)
+        out.append(pack(_ENCAPSULATION, sec, nsec, _NW, _W, *row, *tail))
+    return out
 
 
 def _enc_stats(m: PlantStats) -> bytes:
@@ -513,15 +537,16 @@ def encoder_for(msg_type: type[Message]) -> Callable[[Message], bytes]:
 
 def tf_message(state: PlatformState, child_frame: str = BODY_FRAME) -> bytes:
     """``tf2_msgs/TFMessage`` with the transform ``world`` → ``child_frame`` of a state."""
-    th = float(state.x[2])
+    x0, x1, th = _floats(state.x)[:3]
+    sec, nsec = divmod(int(state.stamp_ns), _NS)
+    if child_frame == BODY_FRAME:
+        return _TF.pack(_ENCAPSULATION, 1, sec, nsec, _NW, _W, _NB, _B, x0, x1,
+                        0.0, 0.0, 0.0, math.sin(0.5 * th), math.cos(0.5 * th))
     child = child_frame.encode()
-    layout = _TF if child == _B else (
-        _Layout().prim("I").header(_W).string(child).prim("d", 7).build()
-    )
+    layout = _Layout().prim("I").header(_W).string(child).prim("d", 7).build()
     return layout.pack(
-        _ENCAPSULATION, 1, *_stamp(state.stamp_ns), _NW, _W, len(child) + 1, child,
-        float(state.x[0]), float(state.x[1]), 0.0, 0.0, 0.0, math.sin(0.5 * th),
-        math.cos(0.5 * th),
+        _ENCAPSULATION, 1, sec, nsec, _NW, _W, len(child) + 1, child,
+        x0, x1, 0.0, 0.0, 0.0, math.sin(0.5 * th), math.cos(0.5 * th),
     )
 
 

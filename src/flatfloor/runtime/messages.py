@@ -64,6 +64,12 @@ class MocapPose(Message):
              self.velocity[1], self.angular_velocity]
         )
 
+    def as_list(self) -> list[float]:
+        """[x, y, θ, ẋ, ẏ, θ̇] as Python floats (the values of :meth:`as_vector`)."""
+        p = np.asarray(self.position, dtype=float).tolist()
+        v = np.asarray(self.velocity, dtype=float).tolist()
+        return [p[0], p[1], float(self.theta), v[0], v[1], float(self.angular_velocity)]
+
 
 @dataclass(frozen=True, slots=True)
 class WheelEncoder(Message):

@@ -89,6 +89,9 @@ class Executor:
         self._types: dict[str, type[Message]] = {}
         self.t_ns = 0
         self.base_period_ns = 0
+        # per node, fixed at reset: (step, period, inputs as (port, topic), port → topic)
+        self._plan: list[tuple[Callable[..., Mapping[str, Message]], int,
+                               tuple[tuple[str, str], ...], dict[str, str]]] = []
 
     @property
     def nodes(self) -> list[Node]:
@@ -136,6 +139,8 @@ class Executor:
             raise WiringError(f"the node periods ({periods}) share no tick of 1 µs or more")
         self.topics = {t: None for t in self._types}
         self.t_ns = t0_ns
+        self._plan = [(node.step, node.period_ns, tuple(ins), outs)
+                      for node, ins, outs in zip(self._nodes, self._in, self._out, strict=True)]
         for node, outs in zip(self._nodes, self._out, strict=True):
             self._publish(outs, node.reset(t0_ns))
 
@@ -144,15 +149,21 @@ class Executor:
             self.topics[outs[port]] = msg
 
     def step(self) -> None:
-        """Run one base tick at the current time, then advance the clock."""
+        """Run one base tick at the current time, then advance the clock.
+
+        The nodes' ``step`` methods and periods are those they had at :meth:`reset`."""
         t = self.t_ns
         topics = self.topics
-        for node, ins, outs in zip(self._nodes, self._in, self._out, strict=True):
-            if t % node.period_ns:
+        for step, period, ins, outs in self._plan:
+            if t % period:
                 continue
-            msgs = node.step(t, {p: topics[topic] for p, topic in ins})
-            for port, msg in msgs.items():
-                topics[outs[port]] = msg
+            inputs: dict[str, Message | None] = {}
+            for port, topic in ins:
+                inputs[port] = topics[topic]
+            msgs = step(t, inputs)
+            if msgs:
+                for port, msg in msgs.items():
+                    topics[outs[port]] = msg
         self.t_ns = t + self.base_period_ns
 
     def run(
@@ -163,8 +174,9 @@ class Executor:
     ) -> None:
         """Step until the clock reaches ``until_ns`` (exclusive), or until ``stop()`` is true
         after a tick."""
+        step = self.step
         while self.t_ns < until_ns:
-            self.step()
+            step()
             if on_tick is not None:
                 on_tick(self.t_ns)
             if stop is not None and stop():

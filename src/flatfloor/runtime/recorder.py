@@ -9,6 +9,7 @@ when the stream is bounded.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,15 @@ ALL_PORTS: dict[str, Port] = {
     "wheel": Port("/cmd/wheel", WheelCommand),
 }
 
+_NAN7 = [math.nan] * 7
+
+
+def _row(a: Any) -> list[float]:
+    """A message's small array as a row of Python floats (the values numpy would store)."""
+    return a.tolist() if isinstance(a, np.ndarray) and a.dtype == np.float64 else (
+        np.asarray(a, dtype=float).ravel().tolist())
+
+
 BLOCK_SAMPLES = 1024
 """Samples the recorder collects before handing them to its stream."""
 
@@ -60,8 +70,8 @@ class RunStream:
     t_end : the metrics' errors count samples with t ≤ t_end [s] (None: all)
     keep : samples kept for :meth:`result` — None: all of them (the whole run in memory);
         a number: at most that many (see :class:`ResultKeeper`)
-    timeseries : write ``timeseries.csv`` there as the run goes (renamed into place by
-        :meth:`close`)
+    timeseries : write ``timeseries.csv`` there as the run goes (formatted and written by
+        a thread; renamed into place by :meth:`close`)
     reference : fills the reference of samples that have none (``coast``: the motion a
         flat floor would give)
     consumers : called with every block after the above (e.g. the log's reference)
@@ -97,7 +107,8 @@ class RunStream:
             if self._writer is None:
                 from flatfloor.io.outputs import TimeseriesWriter
 
-                self._writer = TimeseriesWriter(self.timeseries_path, block.n_thrusters)
+                self._writer = TimeseriesWriter(self.timeseries_path, block.n_thrusters,
+                                                background=True)
             self._writer.add(block)
         for consume in self.consumers:
             consume(block)
@@ -152,65 +163,73 @@ class Recorder(Node):
         self.reset(0)
 
     def reset(self, t_ns: int) -> dict[str, Message]:
-        m = self._block
-        nan = np.full
-        self._t = np.zeros(m)
-        self._x = nan((m, NX), np.nan)
-        self._ref = nan((m, NX), np.nan)
-        self._est = nan((m, NX), np.nan)
-        self._meas = nan((m, 7), np.nan)
-        self._u = np.zeros((m, 1 + self.n_thrusters))
-        self._k = 0  # samples in the block
+        # the block in progress, as rows of Python floats (one list per recorded port; the
+        # ports not recorded stay NaN, or 0 for the commands)
+        self._t: list[float] = []
+        self._x: list[list[float]] = []
+        self._ref: list[list[float]] = []
+        self._est: list[list[float]] = []
+        self._meas: list[list[float]] = []
+        self._u: list[list[float]] = []
         self._n = 0  # samples recorded
+        self._valves_closed = [0.0] * self.n_thrusters
+        # which rows come from inputs: truth, reference, estimate, measurement, commands
+        ports = self.inputs
+        self._records = ("truth" in ports, "reference" in ports, "estimate" in ports,
+                         "mocap" in ports or "encoder" in ports,
+                         "thrusters" in ports or "wheel" in ports)
         return {}
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
         if self._n >= self.n_samples:
             return {}
-        k = self._k
-        self._t[k] = t_ns / NS_PER_S
-        m = inputs.get("truth")
-        if isinstance(m, PlatformState):
-            self._x[k] = m.x
-        m = inputs.get("reference")
-        if isinstance(m, ReferenceState):
-            self._ref[k] = m.x
-        m = inputs.get("estimate")
-        if isinstance(m, StateEstimate):
-            self._est[k] = m.x
-        m = inputs.get("mocap")
-        if isinstance(m, MocapPose):
-            self._meas[k, :6] = m.as_vector()
-        m = inputs.get("encoder")
-        if isinstance(m, WheelEncoder):
-            self._meas[k, 6] = m.speed
-        m = inputs.get("thrusters")
-        if isinstance(m, ThrusterCommand):
-            self._u[k, 1:] = m.on
-        m = inputs.get("wheel")
-        if isinstance(m, WheelCommand):
-            self._u[k, 0] = m.torque
-        self._k = k + 1
+        self._t.append(t_ns / NS_PER_S)
+        truth, reference, estimate, measurement, commands = self._records
+        if truth:
+            m = inputs.get("truth")
+            self._x.append(_row(m.x) if isinstance(m, PlatformState) else _NAN7)
+        if reference:
+            m = inputs.get("reference")
+            self._ref.append(_row(m.x) if isinstance(m, ReferenceState) else _NAN7)
+        if estimate:
+            m = inputs.get("estimate")
+            self._est.append(_row(m.x) if isinstance(m, StateEstimate) else _NAN7)
+        if measurement:
+            m = inputs.get("mocap")
+            row = m.as_list() if isinstance(m, MocapPose) else _NAN7[:6]
+            m = inputs.get("encoder")
+            row.append(float(m.speed) if isinstance(m, WheelEncoder) else np.nan)
+            self._meas.append(row)
+        if commands:
+            m = inputs.get("wheel")
+            row = [float(m.torque) if isinstance(m, WheelCommand) else 0.0]
+            m = inputs.get("thrusters")
+            row += _row(m.on) if isinstance(m, ThrusterCommand) else self._valves_closed
+            self._u.append(row)
         self._n += 1
-        if self._k == self._block:
+        if len(self._t) == self._block:
             self.flush()
         return {}
 
     def flush(self) -> None:
         """Hand the samples of the unfinished block to the stream."""
-        k = self._k
+        k = len(self._t)
         if k == 0:
             return
+
+        def table(rows: list[list[float]], width: int, fill: float) -> NDArray[np.float64]:
+            if not rows:
+                return np.full((k, width), fill)
+            return np.array(rows, dtype=float).reshape(k, width)
+
+        nu = 1 + self.n_thrusters
         self.stream.add(SimResult(
-            t=self._t[:k].copy(), x=self._x[:k].copy(), x_ref=self._ref[:k].copy(),
-            x_est=self._est[:k].copy(), y=self._meas[:k].copy(), u=self._u[:k].copy(),
+            t=np.array(self._t, dtype=float), x=table(self._x, NX, np.nan),
+            x_ref=table(self._ref, NX, np.nan), x_est=table(self._est, NX, np.nan),
+            y=table(self._meas, 7, np.nan), u=table(self._u, nu, 0.0),
         ))
-        self._x[:k] = np.nan
-        self._ref[:k] = np.nan
-        self._est[:k] = np.nan
-        self._meas[:k] = np.nan
-        self._u[:k] = 0.0
-        self._k = 0
+        for rows in (self._t, self._x, self._ref, self._est, self._meas, self._u):
+            rows.clear()
 
     def result(self) -> SimResult:
         """What was recorded so far, as the stream keeps it."""

@@ -45,13 +45,18 @@ class ValveBank:
         self._commanded = np.zeros(self.n, dtype=bool)
         self._open = np.zeros(self.n, dtype=bool)
         self._events: list[tuple[int, int, bool]] = []  # (time_ns, valve, open)
+        self._commanded_bytes = self._commanded.tobytes()
+        # the profile while nothing changes: (its key, the profile); _steady_now is it while
+        # no valve has changed state nor a fault been set since it was made
         self._steady: tuple[tuple[int, bytes], NDArray[np.bool_]] | None = None
+        self._steady_now: tuple[int, NDArray[np.bool_]] | None = None
 
     def set_fault(self, valve: int, fault: str) -> None:
         """From now on valve ``valve`` is "failed" (never opens), "stuck_open" (never closes)
         or "recovered" (works again)."""
         self.failed[valve] = fault == "failed"
         self.stuck_open[valve] = fault == "stuck_open"
+        self._steady_now = None
 
     def open_profile(
         self, t_ns: int, command: NDArray[np.bool_], steps: int, dt_ns: int
@@ -63,19 +68,25 @@ class ValveBank:
         after τ.
         """
         command = np.asarray(command, dtype=bool)
-        if not self._events and command.tobytes() == self._commanded.tobytes():
+        if not self._events and command.tobytes() == self._commanded_bytes:
             # nothing changes during the period: the same (cached, read-only) profile
+            now = self._steady_now
+            if now is not None and now[0] == steps:
+                return now[1]
             steady = self._open & ~self.failed | self.stuck_open
             key = (steps, steady.tobytes())
             if self._steady is None or self._steady[0] != key:
                 self._steady = (key, np.broadcast_to(steady, (steps, self.n)))
+            self._steady_now = (steps, self._steady[1])
             return self._steady[1]
+        self._steady_now = None
         changed = np.flatnonzero(command != self._commanded)
         for i in changed:
             on = bool(command[i])
             delay = self.delay_open_ns if on else self.delay_close_ns
             self._events.append((t_ns + delay, int(i), on))
         self._commanded = command.copy()
+        self._commanded_bytes = self._commanded.tobytes()
         if changed.size:
             self._events.sort()
         profile = np.empty((steps, self.n), dtype=bool)

@@ -89,6 +89,8 @@ class Plant(Node):
             contact_points(platform, contact), *floor.kernel_args(),
         )
         self._u = np.zeros((self.steps, platform.nu))
+        self._no_command = np.zeros(platform.n_thrusters, dtype=bool)
+        self._no_command.setflags(write=False)
         self.fault_schedule = sorted(fault_schedule, key=lambda f: f.at)
         self.area = area
         self.reset(0)
@@ -153,11 +155,11 @@ class Plant(Node):
         if self.area is None or self.left_floor:
             return
         r = self.platform.radius
-        if abs(self.x[0]) + r > self.area[0] / 2 or abs(self.x[1]) + r > self.area[1] / 2:
+        x0, x1 = self.x[:2].tolist()
+        if abs(x0) + r > self.area[0] / 2 or abs(x1) + r > self.area[1] / 2:
             self.left_floor = True
             self._log(
-                t_ns, f"platform left the floor at ({self.x[0]:.3f}, {self.x[1]:.3f}) m; "
-                "the run stops"
+                t_ns, f"platform left the floor at ({x0:.3f}, {x1:.3f}) m; the run stops"
             )
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
@@ -168,7 +170,7 @@ class Plant(Node):
         on = (
             np.asarray(cmd.on, dtype=bool)
             if isinstance(cmd, ThrusterCommand)
-            else np.zeros(self.platform.n_thrusters, dtype=bool)
+            else self._no_command
         )
         profile = self.valves.open_profile(t_ns, on, self.steps, self.dt_ns)
         torque = wheel.torque if isinstance(wheel, WheelCommand) else 0.0
@@ -181,13 +183,15 @@ class Plant(Node):
             self._impulse = float(open_steps @ self.platform.forces) * self.dt
             self._profile, self._torque = profile, torque
         self.x, saturated = advance(self.x, u, *self._kernel_args)
-        self.stats.valve_open_s += self._open_s
-        self.stats.impulse_Ns += self._impulse
-        self.stats.wheel_saturated_s += saturated * self.dt
+        stats = self.stats
+        stats.valve_open_s += self._open_s
+        stats.impulse_Ns += self._impulse
+        stats.wheel_saturated_s += saturated * self.dt
         if (saturated > 0) != self._wheel_saturated:
             self._wheel_saturated = saturated > 0
             self._log(t_ns, "wheel speed limit reached: torque withheld" if saturated else
                       "wheel back within its speed limit")
         t_end = t_ns + self.period_ns
-        self._check_floor(t_end)
+        if self.area is not None and not self.left_floor:
+            self._check_floor(t_end)
         return {"state": PlatformState(t_end, self.x.copy())}

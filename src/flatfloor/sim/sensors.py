@@ -19,6 +19,10 @@ from flatfloor.io.config import SensorFault, SensorsConfig
 from flatfloor.runtime.messages import Message, MocapPose, PlatformState, WheelEncoder
 from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
 
+NOISE_BATCH = 256
+"""Samples whose noise a sensor draws from its rng at once (the same numbers as one draw
+per sample: numpy's generators fill an array one value after the other)."""
+
 
 def yaw_quaternion(theta: float) -> NDArray[np.float64]:
     """Unit quaternion (w, x, y, z) of a rotation by ``theta`` [rad] about z."""
@@ -56,7 +60,8 @@ class MotionCapture(Node):
     Parameters
     ----------
     cfg : the ``sensors:`` section (σ, rate, latency, dropout probability)
-    rng : the random generator this sensor owns
+    rng : the random generator this sensor owns (without dropouts, drawn
+        :data:`NOISE_BATCH` samples ahead)
     """
 
     name = "mocap"
@@ -68,18 +73,38 @@ class MotionCapture(Node):
         self.period_ns = period_from_rate(cfg.rate)
         self.latency_ns = seconds_to_ns(cfg.latency)
         self._sigma_angle = math.radians(cfg.sigma_angle_deg)
+        self._sigmas = (cfg.sigma_position, cfg.sigma_velocity, cfg.sigma_angular_velocity)
         self._seed_state = rng.bit_generator.state
         self.rng = rng
         self.dropped = 0
         self._queue: list[tuple[int, MocapPose]] = []
+        # Without dropouts the rng only draws the samples' normals, so they are drawn
+        # NOISE_BATCH samples at a time: the same numbers, in the same order.
+        self._batched = not cfg.dropout_probability > 0
+        self._faults = bool(cfg.fault_schedule)
+        self._noise: list[float] = []
+        self._noise_at = 0
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.rng.bit_generator.state = self._seed_state
+        self._noise = []
+        self._noise_at = 0
         self._queue.clear()
         self.dropped = 0
         self.events: list[dict[str, object]] = []
         self._announced: set[int] = set()
         return {}
+
+    def _normals(self) -> list[float]:
+        """The six standard normals of the next sample (from the rng, in order)."""
+        if not self._batched:
+            return self.rng.standard_normal(6).tolist()  # type: ignore[no-any-return]
+        k = self._noise_at
+        if k == len(self._noise):
+            self._noise = self.rng.standard_normal(6 * NOISE_BATCH).tolist()
+            k = 0
+        self._noise_at = k + 6
+        return self._noise[k : k + 6]
 
     def _active_faults(self, stamp_ns: int) -> list[SensorFault]:
         active = []
@@ -101,22 +126,30 @@ class MotionCapture(Node):
 
     def measure(self, state: PlatformState) -> MocapPose:
         """One noisy sample of the true state (draws from the rng)."""
-        c = self.cfg
         x0, x1, th, v0, v1, w, _ = state.x.tolist()
-        n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
-        # the true orientation times the unit quaternion of the noise angle (both about z)
+        k = self._noise_at
+        if self._batched and k < len(self._noise):
+            self._noise_at = k + 6
+            n0, n1, n2, n3, n4, n5 = self._noise[k : k + 6]
+        else:
+            n0, n1, n2, n3, n4, n5 = self._normals()
+        # the true orientation times the unit quaternion of the noise angle (both about z):
+        # quaternion_multiply and quaternion_yaw written out (the same operations, on floats)
         h, d = 0.5 * th, 0.5 * self._sigma_angle * n2
-        q = quaternion_multiply(
-            (math.cos(h), 0.0, 0.0, math.sin(h)), (math.cos(d), 0.0, 0.0, math.sin(d))
-        )
-        sp, sv = c.sigma_position, c.sigma_velocity
+        aw, az, bw, bz = math.cos(h), math.sin(h), math.cos(d), math.sin(d)
+        qw = aw * bw - 0.0 * 0.0 - 0.0 * 0.0 - az * bz
+        qx = aw * 0.0 + 0.0 * bw + 0.0 * bz - az * 0.0
+        qy = aw * 0.0 - 0.0 * bz + 0.0 * bw + az * 0.0
+        qz = aw * bz + 0.0 * 0.0 - 0.0 * 0.0 + az * bw
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        sp, sv, sw = self._sigmas
         return MocapPose(
             stamp_ns=state.stamp_ns,
             position=np.array((x0 + sp * n0, x1 + sp * n1)),
-            orientation=np.array(q),
-            theta=quaternion_yaw(q),
+            orientation=np.array((qw, qx, qy, qz)),
+            theta=yaw if yaw < math.pi else -math.pi,
             velocity=np.array((v0 + sv * n3, v1 + sv * n4)),
-            angular_velocity=w + c.sigma_angular_velocity * n5,
+            angular_velocity=w + sw * n5,
         )
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
@@ -124,10 +157,10 @@ class MotionCapture(Node):
         if isinstance(state, PlatformState):
             sample = self.measure(state)
             latency = self.latency_ns
-            dropped = self.cfg.dropout_probability > 0 and (
+            dropped = not self._batched and (
                 self.rng.random() < self.cfg.dropout_probability
             )
-            if self.cfg.fault_schedule:
+            if self._faults:
                 for f in self._active_faults(state.stamp_ns):
                     if f.fault == "dropout":
                         dropped = True
@@ -137,6 +170,8 @@ class MotionCapture(Node):
                         sample = _corrupt(sample, f)
             if dropped:
                 self.dropped += 1
+            elif not self._queue and state.stamp_ns + latency <= t_ns:
+                return {"pose": sample}  # due now, nothing older waiting
             else:  # kept in delivery order (a latency spike reorders samples)
                 insort(self._queue, (state.stamp_ns + latency, sample), key=lambda e: e[0])
         out: MocapPose | None = None
@@ -158,7 +193,7 @@ class WheelEncoderSensor(Node):
     """Wheel encoder: the wheel speed plus white noise, at the motion-capture rate.
 
     Input ``state`` (``/truth/state``); output ``speed`` (:class:`WheelEncoder`,
-    ``/wheel/encoder``).
+    ``/wheel/encoder``). Its rng is drawn :data:`NOISE_BATCH` samples ahead.
     """
 
     name = "wheel_encoder"
@@ -170,16 +205,26 @@ class WheelEncoderSensor(Node):
         self.period_ns = period_from_rate(cfg.rate)
         self._seed_state = rng.bit_generator.state
         self.rng = rng
+        # the rng draws nothing else: its normals are drawn NOISE_BATCH at a time
+        self._noise: list[float] = []
+        self._noise_at = 0
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.rng.bit_generator.state = self._seed_state
+        self._noise = []
+        self._noise_at = 0
         return {}
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
         state = inputs.get("state")
         if not isinstance(state, PlatformState):
             return {}
-        noise = self.sigma * self.rng.standard_normal()
+        k = self._noise_at
+        if k == len(self._noise):
+            self._noise = self.rng.standard_normal(NOISE_BATCH).tolist()
+            k = 0
+        self._noise_at = k + 1
+        noise = self.sigma * self._noise[k]
         return {"speed": WheelEncoder(state.stamp_ns, float(state.x[6] + noise))}
 
 
