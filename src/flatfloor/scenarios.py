@@ -191,7 +191,7 @@ def run_stream(name: str, cfg: Config, **kwargs: Any) -> RunStream:
         x0 = np.array(cfg.scenario.initial_state, dtype=float)
         return RunStream(scenario_duration(name, cfg),
                          reference=lambda t: ballistic_reference(x0, t), **kwargs)
-    return RunStream(tracking_setup(name, cfg).metrics_duration_s, **kwargs)
+    return RunStream(metrics_span(scenario_duration(name, cfg), mission(name, cfg)), **kwargs)
 
 
 def plan_mission(m: Mission, cfg: Config) -> tuple[Trajectory, float]:
@@ -264,7 +264,12 @@ class TrackingSetup:
     @property
     def metrics_duration_s(self) -> float:
         """The span the tracking errors are taken over: the run, at most the plan."""
-        return min(self.duration_s, self.mission.planned_duration)
+        return metrics_span(self.duration_s, self.mission)
+
+
+def metrics_span(duration_s: float, m: Mission) -> float:
+    """The span [s] a tracking run's errors are taken over: the run, at most the plan."""
+    return min(duration_s, m.planned_duration)
 
 
 def tracking_setup(name: str, cfg: Config, check_roles: bool = True) -> TrackingSetup:

@@ -209,10 +209,9 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
                  names: Sequence[str] = RUN_FIGURES) -> list[Path]:
     """Write the run's figures (those of ``names``, of :data:`RUN_FIGURES`) as PNG into
     ``out_dir`` (created); return their paths."""
-    import os
-    import tempfile
-
     import matplotlib
+
+    from flatfloor.io.atomic import atomic_write_with
 
     matplotlib.use("Agg")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -228,16 +227,11 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
     unknown = set(names) - set(plots)
     if unknown:
         raise ValueError(f"no figure named {sorted(unknown)[0]!r}")
-    plots = {name: plots[name] for name in names}
     paths = []
-    for name, plot in plots.items():  # one at a time: a figure is freed once it is saved
-        fig = plot()
+    for name in names:  # one at a time: a figure is freed once it is saved
+        fig = plots[name]()
         path = out_dir / f"{name}.png"
-        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".png")
-        os.close(fd)
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        atomic_write_with(path, lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))
         paths.append(path)
         fig.clear()
-        del fig
     return paths

@@ -147,21 +147,6 @@ class MetricsAccumulator:
         return {k: out[k] for k in METRIC_KEYS}
 
 
-def tracking_errors(result: SimResult, t_end: float | None = None) -> dict[str, float | None]:
-    """Mean absolute errors of the truth against the reference over the samples with
-    t ≤ ``t_end`` (the planned duration; default: the last sample) that have a reference."""
-    acc = MetricsAccumulator(t_end)
-    acc.add(result)
-    return acc.errors()
-
-
-def firings(result: SimResult) -> int:
-    """Number of valve openings commanded (rising edges over all thrusters)."""
-    acc = MetricsAccumulator()
-    acc.add(result)
-    return acc.firings
-
-
 def compute_metrics(
     result: SimResult,
     *,

@@ -346,17 +346,9 @@ def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    import os
-    import tempfile
+    from flatfloor.io.atomic import atomic_write_with
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     return path
 
 
@@ -714,7 +706,8 @@ def write_report(runs: Sequence[ReportRun], out_dir: str | Path) -> dict[str, Pa
     Returns name → path of what was written.
     """
     from flatfloor.analysis.figures import save_figures
-    from flatfloor.io.outputs import atomic_write, write_json
+    from flatfloor.io.atomic import atomic_write
+    from flatfloor.io.outputs import write_json
 
     out = Path(out_dir)
     fig_dir = out / "figures"

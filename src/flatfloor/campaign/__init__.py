@@ -9,7 +9,6 @@
 - :mod:`~flatfloor.campaign.stats`       the per-run table and the statistics
 - :mod:`~flatfloor.campaign.plots`       histograms and scatter plots
 - :mod:`~flatfloor.campaign.report`      ``summary.html``
-- :mod:`~flatfloor.campaign.files`       atomic output files
 - :mod:`~flatfloor.campaign.runner`      :func:`run_campaign`, which ties them together
 
 Example::

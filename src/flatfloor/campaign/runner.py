@@ -27,9 +27,9 @@ from typing import Any
 
 from flatfloor.campaign.backends import WORKER_ENVIRONMENT, Backend, LocalBackend
 from flatfloor.campaign.definition import Campaign, ResolvedCampaign, RunSpec, resolve
-from flatfloor.campaign.files import atomic_write_text
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
 from flatfloor.campaign.stats import CampaignTable, summarize
+from flatfloor.io.atomic import atomic_write_text
 from flatfloor.io.config import config_to_dict
 from flatfloor.io.outputs import prepare_out_dir
 

@@ -8,7 +8,6 @@ import queue
 import sys
 import tempfile
 import threading
-from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -16,6 +15,7 @@ import numpy as np
 
 from flatfloor.analysis.result import SimResult
 from flatfloor.errors import FlatfloorError
+from flatfloor.io.atomic import atomic_write, temporary_beside
 
 STATE_COLUMNS = ("x", "y", "theta", "vx", "vy", "omega", "wheel_speed")
 
@@ -30,25 +30,6 @@ def prepare_out_dir(path: str | Path) -> Path:
     except OSError as e:
         raise FlatfloorError(f"--out {out}: cannot write there ({e.strerror or e})") from None
     return out
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write(path: Path, write: Callable[[IO[str]], None]) -> None:
-    """Write a text file through ``write(f)`` to a temporary name, then rename it."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(fd, "w", newline="") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -114,10 +95,7 @@ class TimeseriesWriter:
 
     def __init__(self, path: Path, n_thrusters: int, background: bool = False) -> None:
         self.path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
-                                   suffix=".tmp")
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
-        self._tmp = Path(tmp)
+        fd, self._tmp = temporary_beside(self.path)
         self._f: IO[str] | None = os.fdopen(fd, "w", newline="")
         self._f.write(",".join(timeseries_columns(n_thrusters)) + "\n")
         self.background = background
