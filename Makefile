@@ -16,7 +16,8 @@ demo: $(STAMP)
 	@echo "demo outputs in out/demo: open out/demo/report.html (metrics.json, timeseries.csv, log.mcap, figures/)"
 
 test: $(STAMP) chromium
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/lint-imports
 	$(BIN)/pytest
 
 # headless Chromium for the report's browser test (Debian's package; the machine runs as root)

@@ -40,14 +40,13 @@ from typing import Any
 import numpy as np
 from machine import describe_machine
 
+from flatfloor.config import load_config
 from flatfloor.control.planner import Planner, _guess
 from flatfloor.control.waypoints import circle_states
-from flatfloor.io.config import load_config
 from flatfloor.model.dynamics import state_derivative
-from flatfloor.model.platform import Platform
 
 CFG = load_config()
-PLATFORM = Platform.from_config(CFG.platform)
+PLATFORM = CFG.platform.to_platform()
 PLANNER = Planner(PLATFORM, CFG.planner, CFG.floor.area)
 N = CFG.planner.knots
 CIRCLE = circle_states((0.5, 2.0), 0.5, 40, 200.0)

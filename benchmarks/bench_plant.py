@@ -21,8 +21,7 @@ import time
 import numpy as np
 from machine import describe_machine
 
-from flatfloor.io.config import load_config
-from flatfloor.model.platform import Platform
+from flatfloor.config import load_config
 from flatfloor.sim import kernel
 from flatfloor.sim.floor import FloorMap, load_floor
 
@@ -46,7 +45,7 @@ def machine() -> str:
 
 def bench_kernel() -> None:
     cfg = load_config()
-    p = Platform.from_config(cfg.plant)
+    p = cfg.plant.to_platform()
     rng = np.random.default_rng(0)
     steps = int(SIM_S * 1000)
     u = np.zeros((steps, p.nu))
@@ -79,7 +78,7 @@ def bench_kernel() -> None:
 
 def bench_loop() -> None:
     """The coast scenario's loop in one process: plant, sensors and recorder, no outputs."""
-    from flatfloor.scenarios import run_scenario
+    from flatfloor.running.scenario import run_scenario
 
     print(f"coast scenario loop in-process, {SIM_S:.0f} s (plant + sensors + recorder)")
     for floor in ("flat", "default"):

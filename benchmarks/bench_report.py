@@ -36,11 +36,11 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
 
-    from flatfloor.analysis.report import run_from_log, write_report
-    from flatfloor.io.config import config_to_dict, load_config
+    from flatfloor.config import config_to_dict, load_config
     from flatfloor.io.mcap_log import McapLog, TopicLogger, read_log, start_metadata
+    from flatfloor.io.report import run_from_log, write_report
+    from flatfloor.running.scenario import run_scenario
     from flatfloor.runtime.node import period_from_rate
-    from flatfloor.scenarios import run_scenario
     from flatfloor.sim.floor import load_floor
 
     cfg = load_config([], ["floor.map=default"])
@@ -125,7 +125,7 @@ def main() -> None:
 
 def _hook_time(cfg, floor, period, path, repeat) -> float:
     from flatfloor.io.mcap_log import McapLog, TopicLogger
-    from flatfloor.scenarios import run_scenario
+    from flatfloor.running.scenario import run_scenario
 
     best = float("inf")
     for _ in range(repeat):

@@ -20,10 +20,10 @@ import time
 import numpy as np
 from machine import describe_machine
 
-from flatfloor.io.config import load_config
+from flatfloor.config import load_config
 from flatfloor.io.outputs import timeseries_table
-from flatfloor.runtime.process_node import summarize_deadlines
-from flatfloor.scenarios import run_scenario
+from flatfloor.running.scenario import run_scenario
+from flatfloor.running.zenoh_node import summarize_deadlines
 
 WALL_KEYS = ("wall_time_s", "plan_time_s")
 

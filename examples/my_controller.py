@@ -6,7 +6,7 @@ the world-frame force ``m (−k_p e_xy − k_d e_v)`` and the body torque
 minimum-norm inverse of the platform's wrench matrix (the modulator node then allocates the
 forces to non-negative ones that give the same wrench, and modulates them).
 
-It fits the ``controller`` role (:mod:`flatfloor.runtime.plugins`): a classmethod
+It fits the ``controller`` role (:mod:`flatfloor.control.roles`): a classmethod
 ``from_config(trajectory, platform, cfg, period_s)`` and ``step(t, x_hat) -> u``. Its own
 settings are ``controller.params`` in the config, validated here (a misspelt key is an
 error, not a silent default)::

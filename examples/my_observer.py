@@ -6,7 +6,7 @@ blends each measurement in with constant gains, the heading innovation wrapped. 
 the built-in Kalman filter (no covariance propagation, a measurement's latency ignored), and a
 fair baseline to compare it with.
 
-It fits the ``observer`` role (:mod:`flatfloor.runtime.plugins`) through its constructor
+It fits the ``observer`` role (:mod:`flatfloor.control.roles`) through its constructor
 ``(platform, period_s, sensors_cfg, cfg)``, with ``reset(x0, P0, t0)``,
 ``step(t, y, y_time, u_sent) -> x_hat`` and the attributes ``x`` and ``P``. Its settings are
 ``observer.params``::

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from flatfloor.cli import main
-from flatfloor.io import ros_types as rt
+from flatfloor.messages import ros as rt
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARTEFACTS = Path(__file__).resolve().parents[1] / "artefacts"

@@ -164,7 +164,7 @@ def test_timeseries_writer_abort_leaves_nothing(tmp_path) -> None:
 def test_long_run_thinned_in_memory_complete_on_disk(tmp_path, monkeypatch) -> None:
     """A run with more samples than the stream keeps: timeseries.csv still has every sample,
     the metrics equal an unthinned run's and the log's, figures and report are written."""
-    import flatfloor.runtime.recorder as recorder
+    import flatfloor.analysis.recorder as recorder
     from flatfloor.cli import main
 
     args = ["run", "coast", "--quiet", "--set", "scenario.duration=60",

@@ -156,7 +156,7 @@ def test_truncnormal_stays_within_bounds():
 
 def test_floor_map_is_loaded_once_per_process():
     from flatfloor.campaign.worker import floor_for
-    from flatfloor.io.config import FloorConfig
+    from flatfloor.config import FloorConfig
 
     assert floor_for(FloorConfig(map="default")) is floor_for(FloorConfig(map="default"))
     assert floor_for(FloorConfig(map="flat")) is not floor_for(FloorConfig(map="default"))

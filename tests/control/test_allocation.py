@@ -8,11 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
+from flatfloor.config import load_config
 from flatfloor.control.allocation import Allocator, allocate, allocator_for, find_pairs
-from flatfloor.io.config import load_config
-from flatfloor.model.platform import Platform
 
-P = Platform.from_config(load_config().platform)
+P = load_config().platform.to_platform()
 W = np.asarray(P.wrench_matrix[:, 1:])
 FBAR = np.asarray(P.forces)
 
@@ -24,7 +23,7 @@ def platform_with(thrusters, force=10.0):
     cfg = load_config(
         overrides=[f"platform.thrusters=[{items}]", f"platform.thruster_force={force}"]
     )
-    return Platform.from_config(cfg.platform)
+    return cfg.platform.to_platform()
 
 
 def hexagon_pairs():

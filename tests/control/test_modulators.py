@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from flatfloor.config import ModulatorConfig
 from flatfloor.control.modulators import PWM, PWPF, Modulator, SigmaDelta, make_modulator
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import ModulatorConfig
 
 H = 0.1
 FBAR = np.array([10.0, 10.0, 8.0])

@@ -18,16 +18,16 @@ import pytest
 from scipy.linalg import expm
 from scipy.stats import chi2
 
+from flatfloor.config import ObserverConfig, load_config
 from flatfloor.control.observer import KalmanFilter, MeasurementSync, measurement_covariance
-from flatfloor.io.config import ObserverConfig, load_config
+from flatfloor.messages.types import MocapPose, PlatformState, WheelEncoder
 from flatfloor.model import se2
 from flatfloor.model.dynamics import jacobians, rk4_step, xdot
-from flatfloor.model.platform import Platform
-from flatfloor.runtime.messages import MocapPose, PlatformState, WheelEncoder
-from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs, yaw_quaternion
+from flatfloor.model.se2 import yaw_quaternion
+from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
 
 CFG = load_config()
-PLATFORM = Platform.from_config(CFG.platform)
+PLATFORM = CFG.platform.to_platform()
 H = 0.1  # controller period [s]
 SUBSTEPS = 2  # truth RK4 steps per period (the truth is also sampled at the half period)
 

@@ -6,16 +6,15 @@ import math
 import numpy as np
 import pytest
 
+from flatfloor.config import PlannerConfig, load_config
 from flatfloor.control.planner import DEFECT_TOLERANCE, Planner, PlanResult, _build_linearised
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.waypoints import circle_states
 from flatfloor.errors import PlanningError
-from flatfloor.io.config import PlannerConfig, load_config
 from flatfloor.model.dynamics import rk4_step, xdot
-from flatfloor.model.platform import Platform
 
 CFG = load_config()
-P = Platform.from_config(CFG.platform)
+P = CFG.platform.to_platform()
 PLANNER = Planner(P, CFG.planner, CFG.floor.area)
 CIRCLE = circle_states((0.5, 2.0), 0.5, 40, 200.0)
 REST = np.zeros(7)

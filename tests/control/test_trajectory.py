@@ -6,12 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from flatfloor.config import load_config
 from flatfloor.control.trajectory import Trajectory
-from flatfloor.io.config import load_config
 from flatfloor.model.dynamics import xdot
-from flatfloor.model.platform import Platform
 
-P = Platform.from_config(load_config().platform)
+P = load_config().platform.to_platform()
 
 
 def cubic_trajectory(rng: np.random.Generator) -> tuple[Trajectory, np.ndarray]:

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from flatfloor.config import ControllerConfig, load_config
 from flatfloor.control.allocation import allocate
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.tvlqr import discretise, lqr_weights, riccati_backward, tvlqr
-from flatfloor.io.config import ControllerConfig, load_config
 from flatfloor.model.dynamics import jacobians, rk4_step
-from flatfloor.model.platform import Platform
 
-P = Platform.from_config(load_config().platform)
+P = load_config().platform.to_platform()
 H = 0.1
 
 
@@ -289,4 +288,4 @@ def _small_platform():
             "{position: [0, 0.3], direction: [-0.87, -0.5]}]",
         ]
     )
-    return Platform.from_config(cfg.platform)
+    return cfg.platform.to_platform()

@@ -6,9 +6,9 @@ from pathlib import Path
 import pytest
 
 from flatfloor.cli import main
-from flatfloor.io.config import load_config
+from flatfloor.config import load_config
+from flatfloor.control.roles import resolve_roles
 from flatfloor.io.outputs import read_timeseries
-from flatfloor.runtime.plugins import resolve_roles
 
 ROOT = Path(__file__).resolve().parents[2]
 PLUGINS = "examples/plugins.yaml"

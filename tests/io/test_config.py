@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from flatfloor.config import Config, load_config, parse_override
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import Config, load_config, parse_override
 
 
 def test_defaults_are_the_esa_platform():

@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 from flatfloor.cli import main
-from flatfloor.io import ros_types as rt
 from flatfloor.io.mcap_log import LogError, McapLog, read_log
-from flatfloor.runtime.messages import (
+from flatfloor.messages import ros as rt
+from flatfloor.messages.types import (
     ControlRequest,
     MocapPose,
     PlannedTrajectory,
@@ -25,8 +25,8 @@ from flatfloor.runtime.messages import (
     WheelCommand,
     WheelEncoder,
 )
+from flatfloor.model.se2 import quaternion_multiply, quaternion_yaw, yaw_quaternion
 from flatfloor.runtime.node import _same
-from flatfloor.sim.sensors import quaternion_multiply, quaternion_yaw, yaw_quaternion
 
 EXPECTED_TOPICS = {
     "/truth/state": "flatfloor_msgs/PlatformState",
@@ -322,11 +322,11 @@ def test_live_view_streams_the_run_to_a_websocket_client_on_loopback(tmp_path):
     import struct
     import threading
 
-    from flatfloor.io.config import load_config
+    from flatfloor.config import load_config
+    from flatfloor.io.live import LiveView
     from flatfloor.io.mcap_log import TopicLogger
-    from flatfloor.runtime.live import LiveView
+    from flatfloor.running.scenario import run_scenario
     from flatfloor.runtime.node import period_from_rate
-    from flatfloor.scenarios import run_scenario
 
     live = LiveView(port=0, speed=10.0)  # 10 s of coast in about a second
     live.advertise_all()

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from flatfloor.commands.plan import parse_state
+from flatfloor.config import load_config
 from flatfloor.errors import ConfigError, FlatfloorError, FloorMapError
-from flatfloor.io.config import load_config
 from flatfloor.sim.floor import FloorMap, load_floor
 
 KEYS = [

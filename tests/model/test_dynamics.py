@@ -8,12 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flatfloor.io.config import load_config
+from flatfloor.config import load_config
 from flatfloor.model.dynamics import casadi_xdot, jacobians, rk4_step, xdot
-from flatfloor.model.platform import Platform
 
 CFG = load_config()
-P = Platform.from_config(CFG.platform)
+P = CFG.platform.to_platform()
 
 
 def paper_b(theta: float, m: float, ib: float, iw: float, r: float) -> np.ndarray:
@@ -37,7 +36,7 @@ def test_input_matrix_reproduces_paper_column_by_column(theta):
 
 def test_esa_yaml_thruster_list_equals_builtin_layout():
     cfg = load_config(["configs/esa_platform.yaml"])
-    explicit = Platform.from_config(cfg.platform)
+    explicit = cfg.platform.to_platform()
     np.testing.assert_array_equal(explicit.wrench_matrix, P.wrench_matrix)
 
 
@@ -63,7 +62,7 @@ def test_general_thruster_list_gives_its_own_allocation():
             " {position: [0, 0.3], direction: [-1, 0]}]"
         ]
     )
-    p = Platform.from_config(cfg.platform)
+    p = cfg.platform.to_platform()
     assert p.nu == 4
     d = np.array([1, 1]) / math.sqrt(2)
     np.testing.assert_allclose(p.wrench_matrix[:, 1], [d[0], d[1], 0.2 * d[1] - 0.1 * d[0]])

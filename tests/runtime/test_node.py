@@ -5,7 +5,7 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
-from flatfloor.runtime.messages import Message, PlatformState, WheelCommand
+from flatfloor.messages.types import Message, PlatformState, WheelCommand
 from flatfloor.runtime.node import (
     Executor,
     Node,

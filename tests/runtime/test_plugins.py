@@ -7,14 +7,13 @@ import numpy as np
 import pytest
 
 from flatfloor.cli import main
+from flatfloor.config import load_config
 from flatfloor.control.modulators import SigmaDelta
 from flatfloor.control.observer import KalmanFilter
+from flatfloor.control.roles import resolve, resolve_roles
 from flatfloor.control.tvlqr import TVLQR
 from flatfloor.control.waypoints import circle_states
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import load_config
-from flatfloor.model.platform import Platform
-from flatfloor.runtime.plugins import resolve, resolve_roles
 
 
 def test_the_defaults_resolve_to_the_built_in_classes():
@@ -119,13 +118,13 @@ def test_an_observer_without_its_estimate_is_caught_when_built(plugin_file):
     roles = resolve_roles(load_config(overrides=["observer.type=myctrl:NoEstimate"]))
     cfg = load_config()
     with pytest.raises(ConfigError, match="observer.type: NoEstimate has no attribute 'x'"):
-        roles.make_observer(Platform.from_config(cfg.platform), 0.1, cfg.sensors, cfg.observer)
+        roles.make_observer(cfg.platform.to_platform(), 0.1, cfg.sensors, cfg.observer)
 
 
 def test_a_plugin_that_refuses_its_params_is_a_one_line_error(plugin_file):
     cfg = load_config(overrides=["controller.type=myctrl:Zero", "controller.params={fail: 1}"])
     roles = resolve_roles(cfg)
-    model = Platform.from_config(cfg.platform)
+    model = cfg.platform.to_platform()
     from flatfloor.control.trajectory import Trajectory
 
     x = circle_states((0.5, 2.0), 0.5, 4, 20.0)[:2]

@@ -17,10 +17,11 @@ import psutil
 import pytest
 
 from flatfloor.cli import main
-from flatfloor.io.config import load_config
-from flatfloor.io.ros_types import decode
-from flatfloor.runtime.messages import ControlRequest, ThrusterCommand
-from flatfloor.runtime.process_node import describe_remote
+from flatfloor.config import load_config
+from flatfloor.messages.ros import decode
+from flatfloor.messages.types import ControlRequest, ThrusterCommand
+from flatfloor.running.scenario import build_tracking_nodes, tracking_setup
+from flatfloor.running.zenoh_node import describe_remote
 from flatfloor.runtime.zenoh_transport import (
     ATTACHMENT_MAGIC,
     NodeHost,
@@ -33,7 +34,6 @@ from flatfloor.runtime.zenoh_transport import (
     loopback_endpoint,
     open_session,
 )
-from flatfloor.scenarios import build_tracking_nodes, tracking_setup
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ["--set", "scenario.states=6", "--set", "scenario.duration=10"]

@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from flatfloor.cli import main
+from flatfloor.config import load_config
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import load_config
-from flatfloor.model.platform import Platform
-from flatfloor.runtime.messages import PlatformState, ThrusterCommand
+from flatfloor.messages.types import PlatformState, ThrusterCommand
 from flatfloor.runtime.node import seconds_to_ns
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.plant import Plant
@@ -118,4 +117,4 @@ def test_fault_schedule_is_validated():
         load_config(overrides=["sensors.fault_schedule=[{start: 1, fault: gremlins}]"])
     with pytest.raises(ConfigError, match="end is before start"):
         load_config(overrides=["sensors.fault_schedule=[{start: 2, end: 1, fault: dropout}]"])
-    assert Platform.from_config(load_config().plant).n_thrusters == 8
+    assert load_config().plant.to_platform().n_thrusters == 8

@@ -14,8 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
+from flatfloor.config import FloorConfig
 from flatfloor.errors import FloorMapError
-from flatfloor.io.config import FloorConfig
 from flatfloor.sim.floor import FloorMap, floor_gradient_nb, load_floor
 
 DEFAULT_PNG = Path(__file__).resolve().parents[2] / "src/flatfloor/data/floors/default.png"

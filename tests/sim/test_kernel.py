@@ -10,8 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flatfloor.io.config import FloorConfig, load_config
-from flatfloor.model.platform import Platform
+from flatfloor.config import FloorConfig, load_config
 from flatfloor.sim import floor as floor_mod
 from flatfloor.sim.floor import CELL_POLY_SIZE, FloorMap, load_floor
 from flatfloor.sim.kernel import (
@@ -25,7 +24,7 @@ from flatfloor.sim.kernel import (
     wheel_torque,
 )
 
-P = Platform.from_config(load_config().plant)
+P = load_config().plant.to_platform()
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from flatfloor.io.config import load_config
-from flatfloor.model.platform import Platform
-from flatfloor.runtime.messages import ThrusterCommand, WheelCommand
+from flatfloor.config import load_config
+from flatfloor.messages.types import ThrusterCommand, WheelCommand
 from flatfloor.runtime.node import check_node, seconds_to_ns
 from flatfloor.sim.actuators import ValveBank
 from flatfloor.sim.floor import FloorMap
@@ -15,7 +14,7 @@ from flatfloor.sim.kernel import GRAVITY, advance, advance_reference, contact_po
 from flatfloor.sim.plant import Plant
 
 CFG = load_config()
-P = Platform.from_config(CFG.plant)
+P = CFG.plant.to_platform()
 FLAT = FloorMap.flat_floor()
 PERIOD = seconds_to_ns(0.1)
 
@@ -179,8 +178,8 @@ def test_model_errors_change_the_plant_geometry():
             "plant.mass=230",
         ]
     )
-    truth = Platform.from_config(cfg.plant)
-    model = Platform.from_config(cfg.platform)
+    truth = cfg.plant.to_platform()
+    model = cfg.platform.to_platform()
     assert truth.forces[0] == pytest.approx(11.0)
     assert truth.mass == 230.0 and model.mass == 221.67
     a = math.radians(5)

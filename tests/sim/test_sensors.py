@@ -5,18 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from flatfloor.io.config import load_config
-from flatfloor.model.se2 import wrap
-from flatfloor.runtime.messages import PlatformState
+from flatfloor.config import load_config
+from flatfloor.messages.types import PlatformState
+from flatfloor.model.se2 import quaternion_multiply, quaternion_yaw, wrap, yaw_quaternion
 from flatfloor.runtime.node import check_node, seconds_to_ns
-from flatfloor.sim.sensors import (
-    MotionCapture,
-    WheelEncoderSensor,
-    quaternion_multiply,
-    quaternion_yaw,
-    sensor_rngs,
-    yaw_quaternion,
-)
+from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
 
 CFG = load_config()
 N = 100_000

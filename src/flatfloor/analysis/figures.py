@@ -211,7 +211,7 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
     ``out_dir`` (created); return their paths."""
     import matplotlib
 
-    from flatfloor.io.atomic import atomic_write_with
+    from flatfloor.atomic import atomic_write_with
 
     matplotlib.use("Agg")
     out_dir.mkdir(parents=True, exist_ok=True)

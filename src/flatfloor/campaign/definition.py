@@ -38,8 +38,8 @@ import numpy as np
 from flatfloor.campaign.criteria import Criterion, parse_criterion
 from flatfloor.campaign.dispersion import Dispersion, Value, format_value, parse_dispersion
 from flatfloor.campaign.errors import CampaignError
+from flatfloor.config import Config, build_config, config_to_dict, load_config, parse_override
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import Config, build_config, config_to_dict, load_config, parse_override
 
 __all__ = ["Campaign", "ResolvedCampaign", "RunSpec", "resolve", "JOURNAL_FORMAT"]
 
@@ -59,7 +59,7 @@ class Campaign:
 
     Parameters
     ----------
-    scenario : one of :data:`flatfloor.scenarios.SCENARIOS`.
+    scenario : one of :data:`flatfloor.running.scenario.SCENARIOS`.
     runs : number of runs N (runs 0 … N−1).
     dispersions : parsed ``--disperse`` expressions, in column order.
     criteria : success criteria, ANDed.
@@ -240,7 +240,7 @@ class ResolvedCampaign:
         _absolute_map(raw)
         try:
             cfg = build_config(raw, f"run {i}")
-            from flatfloor.scenarios import check_start_on_floor
+            from flatfloor.running.scenario import check_start_on_floor
 
             check_start_on_floor(cfg)
         except ConfigError as e:
@@ -280,13 +280,11 @@ class ResolvedCampaign:
 
 
 def _slots(campaign: Campaign, cfg: Config) -> list[_Slot]:
-    from flatfloor.model.platform import thruster_specs
-
     slots: list[_Slot] = []
     names: set[str] = set()
     whole: set[str] = set()
     indexed: set[str] = set()
-    n_thrusters = len(thruster_specs(cfg.plant))
+    n_thrusters = len(cfg.plant.thruster_specs())
     for d in campaign.dispersions:
         if d.name in names:
             raise CampaignError(f"--disperse {d.source!r}: {d.name} is dispersed twice")
@@ -332,7 +330,7 @@ def resolve(campaign: Campaign) -> ResolvedCampaign:
     ------
     CampaignError, ConfigError : a bad scenario, run count, seed, config or dispersion.
     """
-    from flatfloor.scenarios import SCENARIOS
+    from flatfloor.running.scenario import SCENARIOS
 
     c = campaign
     if c.scenario not in SCENARIOS:

@@ -394,7 +394,7 @@ def _distribution(text: str, name: str, args: list[Value]) -> Distribution:
 def _check_key(text: str, key: str) -> None:
     import difflib
 
-    from flatfloor.io.config import SECTIONS, Config
+    from flatfloor.config import SECTIONS, Config
 
     if key == "seed":
         return

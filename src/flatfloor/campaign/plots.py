@@ -12,10 +12,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flatfloor.atomic import atomic_write_with
 from flatfloor.campaign.criteria import Criterion
 from flatfloor.campaign.dispersion import format_value
 from flatfloor.campaign.stats import CampaignTable
-from flatfloor.io.atomic import atomic_write_with
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

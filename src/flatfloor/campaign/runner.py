@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from flatfloor.atomic import atomic_write_text
 from flatfloor.campaign.backends import WORKER_ENVIRONMENT, Backend, LocalBackend
 from flatfloor.campaign.definition import Campaign, ResolvedCampaign, RunSpec, resolve
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
 from flatfloor.campaign.stats import CampaignTable, summarize
-from flatfloor.io.atomic import atomic_write_text
-from flatfloor.io.config import config_to_dict
+from flatfloor.config import config_to_dict
 from flatfloor.io.outputs import prepare_out_dir
 
 __all__ = ["CampaignReport", "run_campaign", "reproduce_command", "SUMMARY_FILES"]

@@ -22,7 +22,7 @@ from flatfloor.campaign.journal import RunRecord
 
 if TYPE_CHECKING:
     from flatfloor.campaign.definition import RunSpec
-    from flatfloor.io.config import FloorConfig
+    from flatfloor.config import FloorConfig
     from flatfloor.sim.floor import FloorMap
 
 __all__ = ["execute_run", "floor_for", "init_worker"]
@@ -70,7 +70,7 @@ def _clean(metrics: dict[str, Any]) -> dict[str, Any]:
 def execute_run(spec: RunSpec) -> RunRecord:
     """Run one campaign run; an error inside the run (an infeasible plan, a diverging
     simulation) is recorded in the returned record, not raised."""
-    from flatfloor.scenarios import run_scenario
+    from flatfloor.running.scenario import run_scenario
 
     worker = f"{socket.gethostname()}:{os.getpid()}"
     with _RUN_LOCK:

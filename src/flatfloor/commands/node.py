@@ -90,16 +90,16 @@ def _state(text: str) -> list[float]:
 
 
 def run_node(args: argparse.Namespace) -> int:
-    from flatfloor.runtime import process_node as pn
+    from flatfloor.running import zenoh_node as pn
+    from flatfloor.running.scenario import tracking_setup
     from flatfloor.runtime.zenoh_transport import open_session
-    from flatfloor.scenarios import tracking_setup
 
     overrides = list(args.set or [])
     if args.floor is not None:
         overrides.append(f"floor.map={args.floor}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
-    from flatfloor.io.config import load_config
+    from flatfloor.config import load_config
 
     cfg = load_config(args.config or [], overrides)
     initial = _state(args.initial_state) if args.initial_state else None

@@ -55,9 +55,8 @@ def run_plan(args: argparse.Namespace) -> int:
     FlatfloorError : a bad state, config, request or output path, or a planning failure —
         one line; the CLI prints it and exits with status 2.
     """
+    from flatfloor.config import load_config
     from flatfloor.control.planner import Planner
-    from flatfloor.io.config import load_config
-    from flatfloor.model.platform import Platform
 
     x_init = parse_state(args.from_state, "--from")
     x_final = parse_state(args.to_state, "--to")
@@ -76,7 +75,7 @@ def run_plan(args: argparse.Namespace) -> int:
         raise FlatfloorError(f"--out: folder {str(folder)!r} is not writable")
 
     cfg = load_config(args.config or [], args.set or [])
-    platform = Platform.from_config(cfg.platform)
+    platform = cfg.platform.to_platform()
     planner = Planner(platform, cfg.planner, cfg.floor.area)
     result = planner.plan(x_init, x_final, duration, knots=args.knots)
     try:

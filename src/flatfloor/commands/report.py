@@ -27,9 +27,9 @@ def add_report_parser(sub: Any) -> None:
 def run_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from flatfloor.analysis.report import run_from_log, write_report
     from flatfloor.errors import FlatfloorError
     from flatfloor.io.outputs import prepare_out_dir
+    from flatfloor.io.report import run_from_log, write_report
 
     if len(args.logs) > 2:
         raise FlatfloorError(f"report: give one or two logs, not {len(args.logs)}")

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from flatfloor.io.config import Config
+    from flatfloor.config import Config
 
 LOG_NAME = "log.mcap"
 PARTIAL_LOG_NAME = "log.partial.mcap"
@@ -85,7 +85,7 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
     from rich.console import Console
     from rich.table import Table
 
-    from flatfloor.analysis.report import PAPER_TABLE2, paper_column
+    from flatfloor.io.report import PAPER_TABLE2, paper_column
 
     col = paper_column(scenario, cfg.floor.map)
     paper = PAPER_TABLE2[col] if col is not None else None
@@ -121,19 +121,24 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
 
 def run_run(args: argparse.Namespace) -> int:
     from flatfloor.analysis.figure_worker import FigureWorker
+    from flatfloor.analysis.recorder import KEEP_SAMPLES
+    from flatfloor.config import config_to_dict, load_config
     from flatfloor.errors import FlatfloorError
-    from flatfloor.io.config import config_to_dict, load_config
     from flatfloor.io.mcap_log import McapLog, TopicLogger, start_metadata
-    from flatfloor.io.outputs import prepare_out_dir, write_json, write_timeseries
-    from flatfloor.runtime.node import period_from_rate
-    from flatfloor.runtime.process import NodeFailure
-    from flatfloor.runtime.recorder import KEEP_SAMPLES
-    from flatfloor.scenarios import (
+    from flatfloor.io.outputs import (
+        TimeseriesWriter,
+        prepare_out_dir,
+        write_json,
+        write_timeseries,
+    )
+    from flatfloor.running.scenario import (
         check_start_on_floor,
         run_scenario,
         run_stream,
         scenario_duration,
     )
+    from flatfloor.running.zenoh import NodeFailure
+    from flatfloor.runtime.node import period_from_rate
     from flatfloor.sim.floor import load_floor
 
     overrides = list(args.set or [])
@@ -147,7 +152,7 @@ def run_run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config or [], overrides)
     check_start_on_floor(cfg)
     if args.scenario != "coast":  # the roles' implementations, before anything is written
-        from flatfloor.runtime.plugins import resolve_roles
+        from flatfloor.control.roles import resolve_roles
 
         resolve_roles(cfg)
     elif cfg.sim.runtime.type == "zenoh":
@@ -158,7 +163,7 @@ def run_run(args: argparse.Namespace) -> int:
     quiet = bool(getattr(args, "quiet", False))
     live = None
     if getattr(args, "live", False):
-        from flatfloor.runtime.live import LiveView
+        from flatfloor.io.live import LiveView
 
         live = LiveView(port=args.live_port, speed=args.live_speed)
         live.advertise_all()
@@ -186,7 +191,9 @@ def run_run(args: argparse.Namespace) -> int:
     # as the run goes (memory does not grow with the run); a multi-process run hands over
     # every sample at its end.
     streamed = cfg.sim.runtime.type != "zenoh"
-    stream = run_stream(args.scenario, cfg, keep=KEEP_SAMPLES, timeseries=out / "timeseries.csv",
+    csv = out / "timeseries.csv"
+    stream = run_stream(args.scenario, cfg, keep=KEEP_SAMPLES,
+                        timeseries=lambda n: TimeseriesWriter(csv, n, background=True),
                         consumers=[logger.log_reference])
     # the figures' process: it imports matplotlib while the run goes (None: in-process)
     figure_worker = FigureWorker.start()
@@ -266,8 +273,8 @@ def run_run(args: argparse.Namespace) -> int:
 def _write_report(scenario: str, cfg: Config, config: dict[str, Any], outcome: Any, out: Path,
                   figures: list[Path], floor: Any, topics: dict[str, tuple[str, int]]
                   ) -> None:
-    from flatfloor.analysis.report import ReportRun, geometry_of, write_report
     from flatfloor.io.mcap_log import versions
+    from flatfloor.io.report import ReportRun, geometry_of, write_report
 
     info = {**versions(), "scenario": scenario, "seed": str(cfg.seed),
             "source": str(out / LOG_NAME), "truth": "/truth/state"}

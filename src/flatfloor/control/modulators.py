@@ -33,8 +33,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flatfloor.config import ModulatorConfig
 from flatfloor.errors import ConfigError
-from flatfloor.io.config import ModulatorConfig
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -10,7 +10,7 @@ relaxed model about the planned trajectory → the modulator allocates it to the
 turns it into valve commands held until the next tick.
 
 The wrappers take any implementation of their role (the protocols of
-:mod:`flatfloor.runtime.plugins`, chosen by ``controller.type``, ``observer.type`` and
+:mod:`flatfloor.control.roles`, chosen by ``controller.type``, ``observer.type`` and
 ``modulator.type``); an implementation whose output has the wrong shape ends the run with a
 one-line :class:`~flatfloor.errors.ConfigError` naming the role.
 """
@@ -22,10 +22,10 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from flatfloor.control.roles import Controller, Modulator, Observer
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.errors import ConfigError
-from flatfloor.model.platform import Platform
-from flatfloor.runtime.messages import (
+from flatfloor.messages.types import (
     ControlRequest,
     Message,
     MocapPose,
@@ -36,8 +36,8 @@ from flatfloor.runtime.messages import (
     WheelCommand,
     WheelEncoder,
 )
+from flatfloor.model.platform import Platform
 from flatfloor.runtime.node import NS_PER_S, Node, Port
-from flatfloor.runtime.plugins import Controller, Modulator, Observer
 
 
 def _checked(
@@ -114,7 +114,7 @@ class ObserverNode(Node):
 
     Parameters
     ----------
-    observer : any :class:`~flatfloor.runtime.plugins.Observer`: ``reset(x0, P0, t0)``,
+    observer : any :class:`~flatfloor.control.roles.Observer`: ``reset(x0, P0, t0)``,
         ``step(t, y, y_time, u_sent) -> x̂``, the estimate ``x`` and its covariance ``P``
     platform : the controller's model (forces of the thrusters)
     x0 : initial estimate, shape (7,)
@@ -212,7 +212,7 @@ class ControllerNode(Node):
 
     Parameters
     ----------
-    make_controller : builds a :class:`~flatfloor.runtime.plugins.Controller`
+    make_controller : builds a :class:`~flatfloor.control.roles.Controller`
         (``step(t, x̂) -> u``) for a trajectory; called whenever a new trajectory arrives.
         A controller with a ``reference(t) -> (x_ref, u_ref, …)`` method publishes that as
         the reference; others publish the trajectory at t
@@ -293,7 +293,7 @@ class ModulatorNode(Node):
 
     Parameters
     ----------
-    modulator : any :class:`~flatfloor.runtime.plugins.Modulator`: ``reset()`` and
+    modulator : any :class:`~flatfloor.control.roles.Modulator`: ``reset()`` and
         ``step(t, f_request) -> bool[n]``
     allocate : request u, shape (1 + n,) → an equivalent one with non-negative forces
     platform : the controller's model

@@ -101,11 +101,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 
-from flatfloor.io.config import ObserverConfig, SensorsConfig
+from flatfloor.config import ObserverConfig, SensorsConfig
+from flatfloor.messages.types import MocapPose, WheelEncoder
 from flatfloor.model.dynamics import jacobians
 from flatfloor.model.platform import NX, Platform
 from flatfloor.model.se2 import wrap
-from flatfloor.runtime.messages import MocapPose, WheelEncoder
 
 Array = NDArray[np.float64]
 

@@ -77,9 +77,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flatfloor.config import FloorConfig, PlannerConfig
 from flatfloor.control.trajectory import Trajectory, write_json_atomic
 from flatfloor.errors import PlanningError
-from flatfloor.io.config import FloorConfig, PlannerConfig
 from flatfloor.model.platform import NX, Platform
 from flatfloor.model.se2 import wrap
 

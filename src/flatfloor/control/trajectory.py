@@ -324,6 +324,6 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
     ------
     OSError : the folder does not exist or cannot be written.
     """
-    from flatfloor.io.atomic import atomic_write
+    from flatfloor.atomic import atomic_write
 
     atomic_write(Path(path), lambda f: (json.dump(data, f, allow_nan=False), f.write("\n")))

@@ -66,8 +66,8 @@ import scipy.linalg
 import scipy.linalg.lapack
 from numpy.typing import ArrayLike, NDArray
 
+from flatfloor.config import ControllerConfig
 from flatfloor.control.trajectory import Trajectory
-from flatfloor.io.config import ControllerConfig
 from flatfloor.model.dynamics import jacobians
 from flatfloor.model.platform import NX, Platform
 from flatfloor.model.se2 import diff

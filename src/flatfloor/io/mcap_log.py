@@ -1,7 +1,7 @@
 """MCAP logs with ROS 2 message encoding: write a run's topics as it runs, read logs back.
 
 A log holds every topic of a run as CDR messages with ``ros2msg`` schemas (the types of
-:mod:`flatfloor.io.ros_types`), the standard views ``/tf`` (``tf2_msgs/TFMessage``,
+:mod:`flatfloor.messages.ros`), the standard views ``/tf`` (``tf2_msgs/TFMessage``,
 ``world`` → ``base_link`` of the truth, or of the motion capture in a recording) and
 ``/planner/path`` (``nav_msgs/Path``), and metadata records:
 
@@ -41,8 +41,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from flatfloor.errors import FlatfloorError
-from flatfloor.io import ros_types as rt
-from flatfloor.runtime.messages import Message, PlatformState, ReferenceState
+from flatfloor.messages import ros as rt
+from flatfloor.messages.types import Message, PlatformState, ReferenceState
 
 if TYPE_CHECKING:
     from flatfloor.analysis.result import SimResult
@@ -739,7 +739,7 @@ class LogData:
 def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
     """Read an MCAP log with ROS 2 (CDR) messages.
 
-    Every channel whose schema :mod:`~flatfloor.io.ros_types` decodes is read (or only
+    Every channel whose schema :mod:`~flatfloor.messages.ros` decodes is read (or only
     ``topics``). A log that ends at a record boundary without its summary (the run that
     wrote it stopped early) is read as far as it goes, with ``complete=False``.
 

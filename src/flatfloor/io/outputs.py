@@ -14,8 +14,8 @@ from typing import IO, Any
 import numpy as np
 
 from flatfloor.analysis.result import SimResult
+from flatfloor.atomic import atomic_write, temporary_beside
 from flatfloor.errors import FlatfloorError
-from flatfloor.io.atomic import atomic_write, temporary_beside
 
 STATE_COLUMNS = ("x", "y", "theta", "vx", "vy", "omega", "wheel_speed")
 

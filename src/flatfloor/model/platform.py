@@ -25,16 +25,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from flatfloor.io.config import PlantConfig, PlatformConfig
-
-# (position in units of the arm r, direction) of the ESA layout
-_ESA_LAYOUT: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = (
+ESA_LAYOUT: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = (
     ((1.0, 0.0), (0.0, 1.0)),
     ((1.0, 0.0), (0.0, -1.0)),
     ((0.0, 1.0), (-1.0, 0.0)),
@@ -44,31 +39,11 @@ _ESA_LAYOUT: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = (
     ((0.0, -1.0), (1.0, 0.0)),
     ((0.0, -1.0), (-1.0, 0.0)),
 )
+"""(position in units of the thruster arm r, unit direction) of each thruster of the ESA
+layout, body frame."""
 
 NX = 7
 """State size: [x, y, θ, ẋ, ẏ, θ̇, ω_w] in [m, m, rad, m/s, m/s, rad/s, rad/s]."""
-
-
-def thruster_specs(
-    cfg: PlatformConfig,
-) -> list[tuple[tuple[float, float], tuple[float, float], float]]:
-    """(position [m], unit direction, force [N]) of each thruster of a platform config."""
-    if cfg.thrusters is None:
-        r = cfg.thruster_arm
-        return [
-            ((p[0] * r, p[1] * r), d, cfg.thruster_force) for p, d in _ESA_LAYOUT
-        ]
-    out = []
-    for t in cfg.thrusters:
-        n = math.hypot(*t.direction)
-        out.append(
-            (
-                (float(t.position[0]), float(t.position[1])),
-                (t.direction[0] / n, t.direction[1] / n),
-                float(t.force if t.force is not None else cfg.thruster_force),
-            )
-        )
-    return out
 
 
 @dataclass(frozen=True)
@@ -123,43 +98,6 @@ class Platform:
     def nu(self) -> int:
         """Control size: 1 + n, u = [τ, f_0 … f_{n-1}] in [N m, N …]."""
         return 1 + len(self.forces)
-
-    @classmethod
-    def from_config(cls, cfg: PlatformConfig | PlantConfig) -> Platform:
-        """The platform described by a ``platform:`` (or ``plant:``) config section.
-
-        For a plant section, per-thruster force scales, direction (angle) errors and position
-        errors are applied to the geometry.
-        """
-        specs = thruster_specs(cfg)
-        pos = np.array([s[0] for s in specs], dtype=float).reshape(-1, 2)
-        dirs = np.array([s[1] for s in specs], dtype=float).reshape(-1, 2)
-        forces = np.array([s[2] for s in specs], dtype=float)
-        scale = getattr(cfg, "thruster_force_scale", None)
-        if scale is not None:
-            forces = forces * np.asarray(scale, dtype=float)
-        angle = getattr(cfg, "thruster_angle_error_deg", None)
-        if angle is not None:
-            a = np.radians(np.asarray(angle, dtype=float))
-            c, s = np.cos(a), np.sin(a)
-            dirs = np.column_stack(
-                (c * dirs[:, 0] - s * dirs[:, 1], s * dirs[:, 0] + c * dirs[:, 1])
-            )
-        offset = getattr(cfg, "thruster_position_error", None)
-        if offset is not None:
-            pos = pos + np.asarray(offset, dtype=float).reshape(-1, 2)
-        return cls(
-            mass=cfg.mass,
-            inertia=cfg.inertia,
-            wheel_inertia=cfg.wheel_inertia,
-            radius=cfg.radius,
-            positions=pos,
-            directions=dirs,
-            forces=forces,
-            wheel_torque_limit=cfg.wheel_torque_limit,
-            wheel_speed_limit=cfg.wheel_speed_limit,
-            pad_radius=cfg.pad_radius,
-        )
 
     def input_matrix(self, theta: float) -> NDArray[np.float64]:
         """The paper's B(θ) of eq. (1): ẋ = A x + B(θ) u, shape (7, 1 + n).

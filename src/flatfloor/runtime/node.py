@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from flatfloor.runtime.messages import Message
+from flatfloor.messages.types import Message
 
 NS_PER_S = 1_000_000_000
 MIN_TICK_NS = 1_000

@@ -2,7 +2,7 @@
 
 A topic ``/cmd/thrusters`` is the Zenoh key ``cmd/thrusters`` (``<namespace>/cmd/thrusters``
 with a namespace): the key a ``zenoh-bridge-ros2dds`` gives the ROS 2 topic of the same name.
-The payload is the message's ROS 2 type in CDR (:mod:`flatfloor.io.ros_types`, the one
+The payload is the message's ROS 2 type in CDR (:mod:`flatfloor.messages.ros`, the one
 mapping, shared with the MCAP log), so a topic maps one to one onto a ROS 2 topic.
 
 Every message flatfloor publishes carries a small attachment (:data:`ATTACHMENT_MAGIC` and a
@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from flatfloor.errors import FlatfloorError
-from flatfloor.runtime import messages as msgs
-from flatfloor.runtime.messages import Message
+from flatfloor.messages import types as msgs
+from flatfloor.messages.types import Message
 from flatfloor.runtime.node import Node, Port
 
 LOOPBACK = "127.0.0.1"
@@ -146,8 +146,8 @@ def unpack_json(payload: Any) -> Any:
 
 
 def encode_message(msg: Message) -> bytes:
-    """A message as the CDR bytes of its ROS 2 type (:func:`flatfloor.io.ros_types.encode`)."""
-    from flatfloor.io.ros_types import encode
+    """A message as the CDR bytes of its ROS 2 type (:func:`flatfloor.messages.ros.encode`)."""
+    from flatfloor.messages.ros import encode
 
     return encode(msg)
 
@@ -160,9 +160,9 @@ ALTERNATE_TYPES: dict[type[Message], tuple[str, ...]] = {
 
 
 def decode_message(msg_type: type[Message], data: bytes) -> Message:
-    """A message of ``msg_type`` from CDR bytes (:func:`flatfloor.io.ros_types.decode`): its
+    """A message of ``msg_type`` from CDR bytes (:func:`flatfloor.messages.ros.decode`): its
     own ROS 2 type, else one of :data:`ALTERNATE_TYPES`."""
-    from flatfloor.io.ros_types import decode
+    from flatfloor.messages.ros import decode
 
     try:
         msg = decode(msg_type, data)
@@ -360,7 +360,7 @@ class TopicWriter:
     ) -> None:
         import zenoh
 
-        from flatfloor.io.ros_types import encoder_for
+        from flatfloor.messages.ros import encoder_for
 
         self.topic = topic
         self.key = topic_key(topic, namespace)

@@ -65,7 +65,7 @@ from numpy.typing import ArrayLike, NDArray
 from flatfloor.errors import FloorMapError
 
 if TYPE_CHECKING:
-    from flatfloor.io.config import FloorConfig
+    from flatfloor.config import FloorConfig
 
 __all__ = ["FloorMap", "floor_gradient_nb", "load_floor", "DEFAULT_MAP"]
 

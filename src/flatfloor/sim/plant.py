@@ -8,9 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from flatfloor.io.config import Config, ThrusterFault
+from flatfloor.config import Config, ThrusterFault
+from flatfloor.messages.types import Message, PlatformState, ThrusterCommand, WheelCommand
 from flatfloor.model.platform import NX, Platform
-from flatfloor.runtime.messages import Message, PlatformState, ThrusterCommand, WheelCommand
 from flatfloor.runtime.node import NS_PER_S, Node, Port, seconds_to_ns
 from flatfloor.sim.actuators import ValveBank
 from flatfloor.sim.floor import FloorMap
@@ -100,7 +100,7 @@ class Plant(Node):
         """The plant of a run's configuration, starting at ``scenario.initial_state``."""
         p = cfg.plant
         delay = p.valve_delay if isinstance(p.valve_delay, tuple) else (p.valve_delay,) * 2
-        platform = Platform.from_config(p)
+        platform = p.to_platform()
         valves = ValveBank(
             platform.n_thrusters,
             seconds_to_ns(delay[0]),

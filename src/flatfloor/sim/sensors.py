@@ -9,45 +9,18 @@ from __future__ import annotations
 
 import math
 from bisect import insort
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import replace
 
 import numpy as np
-from numpy.typing import NDArray
 
-from flatfloor.io.config import SensorFault, SensorsConfig
-from flatfloor.runtime.messages import Message, MocapPose, PlatformState, WheelEncoder
+from flatfloor.config import SensorFault, SensorsConfig
+from flatfloor.messages.types import Message, MocapPose, PlatformState, WheelEncoder
 from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
 
 NOISE_BATCH = 256
 """Samples whose noise a sensor draws from its rng at once (the same numbers as one draw
 per sample: numpy's generators fill an array one value after the other)."""
-
-
-def yaw_quaternion(theta: float) -> NDArray[np.float64]:
-    """Unit quaternion (w, x, y, z) of a rotation by ``theta`` [rad] about z."""
-    return np.array([math.cos(0.5 * theta), 0.0, 0.0, math.sin(0.5 * theta)])
-
-
-def quaternion_multiply(
-    a: Sequence[float], b: Sequence[float]
-) -> tuple[float, float, float, float]:
-    """Hamilton product a ⊗ b of quaternions (w, x, y, z)."""
-    aw, ax, ay, az = (float(v) for v in a)
-    bw, bx, by, bz = (float(v) for v in b)
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-def quaternion_yaw(q: Sequence[float]) -> float:
-    """Heading [rad] in [−π, π) of a unit quaternion (w, x, y, z) (rotation about z)."""
-    w, x, y, z = q
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return yaw if yaw < math.pi else -math.pi
 
 
 class MotionCapture(Node):

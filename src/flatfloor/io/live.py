@@ -16,7 +16,7 @@ import time
 from typing import Any
 
 from flatfloor.errors import FlatfloorError
-from flatfloor.io import ros_types as rt
+from flatfloor.messages import ros as rt
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -91,7 +91,7 @@ class LiveView:
                 context=self.context)
 
     def advertise_all(self) -> None:
-        """Offer every topic a run logs (:data:`~flatfloor.io.ros_types.TOPICS`, ``/tf``
+        """Offer every topic a run logs (:data:`~flatfloor.messages.ros.TOPICS`, ``/tf``
         and ``/planner/path``), so that a client sees them all from the start."""
         for topic, msg_type in rt.TOPICS.items():
             self.advertise(topic, rt.ros_type(msg_type))

@@ -15,7 +15,7 @@ Roles (``flatfloor node ROLE``):
   (:class:`RemoteNode`), so the run is the in-process run, bit for bit; with
   ``sim.runtime.realtime`` it paces the ticks to the wall clock and counts each node's
   deadline misses. At the end (or when a node is lost, or on a signal) it writes what it
-  recorded into the run folder, where the supervisor (:mod:`flatfloor.runtime.process`)
+  recorded into the run folder, where the supervisor (:mod:`flatfloor.running.zenoh`)
   picks it up.
 
 Without ``--lockstep`` every role runs on the wall clock against whatever publishes its input
@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import zenoh
 
-from flatfloor.runtime.messages import Message, PlannedTrajectory
+from flatfloor.messages.types import Message, PlannedTrajectory
 from flatfloor.runtime.node import NS_PER_S, Executor, Node
 from flatfloor.runtime.zenoh_transport import (
     MESSAGE_TYPES,
@@ -62,7 +62,7 @@ from flatfloor.runtime.zenoh_transport import (
 )
 
 if TYPE_CHECKING:
-    from flatfloor.scenarios import TrackingSetup
+    from flatfloor.running.scenario import TrackingSetup
 
 ROLES = ("planner", "observer", "controller", "modulator", "simulator")
 """The processes of a Zenoh run, in the order they are started."""
@@ -128,7 +128,7 @@ def fetch_trajectory(
 def serve_planner(setup: TrackingSetup, session: Any, namespace: str) -> None:
     """Plan the mission, then answer trajectory requests until stopped."""
     from flatfloor.control.nodes import trajectory_message
-    from flatfloor.scenarios import plan_mission
+    from flatfloor.running.scenario import plan_mission
 
     traj, plan_time = plan_mission(setup.mission, setup.cfg)
     msg = trajectory_message(0, traj)
@@ -168,7 +168,7 @@ def build_role_node(
 ) -> tuple[Node, dict[str, Message]]:
     """The node of ``observer``, ``controller`` or ``modulator`` and the inputs it is given
     rather than reading a topic (the controller's trajectory)."""
-    from flatfloor.scenarios import build_tracking_nodes
+    from flatfloor.running.scenario import build_tracking_nodes
 
     timeout = setup.cfg.sim.runtime.startup_timeout
     given: dict[str, Message] = {}
@@ -291,8 +291,8 @@ def run_simulator_lockstep(
     Returns 0 when the run completed, 3 when a node was lost (the result holds the part
     that ran and the reason), 130 when interrupted.
     """
-    from flatfloor.runtime.recorder import Recorder
-    from flatfloor.scenarios import TRACKING_NODES, build_tracking_nodes, run_events
+    from flatfloor.analysis.recorder import Recorder
+    from flatfloor.running.scenario import TRACKING_NODES, build_tracking_nodes, run_events
     from flatfloor.sim.floor import load_floor
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture
@@ -440,7 +440,7 @@ def run_simulator_wallclock(
 ) -> dict[str, Any]:
     """The plant and its sensors on the wall clock, against whatever publishes the commands
     (a digital twin of the platform for a stack under test)."""
-    from flatfloor.scenarios import build_tracking_nodes
+    from flatfloor.running.scenario import build_tracking_nodes
     from flatfloor.sim.floor import load_floor
 
     traj = None

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,8 +18,7 @@ from numpy.typing import NDArray
 
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.result import ResultKeeper, SimResult
-from flatfloor.model.platform import NX
-from flatfloor.runtime.messages import (
+from flatfloor.messages.types import (
     Message,
     MocapPose,
     PlatformState,
@@ -30,6 +28,7 @@ from flatfloor.runtime.messages import (
     WheelCommand,
     WheelEncoder,
 )
+from flatfloor.model.platform import NX
 from flatfloor.runtime.node import NS_PER_S, Node, Port
 
 ALL_PORTS: dict[str, Port] = {
@@ -70,8 +69,9 @@ class RunStream:
     t_end : the metrics' errors count samples with t ≤ t_end [s] (None: all)
     keep : samples kept for :meth:`result` — None: all of them (the whole run in memory);
         a number: at most that many (see :class:`ResultKeeper`)
-    timeseries : write ``timeseries.csv`` there as the run goes (formatted and written by
-        a thread; renamed into place by :meth:`close`)
+    timeseries : makes the writer of ``timeseries.csv`` from the number of thrusters at the
+        first block (e.g. :class:`flatfloor.io.outputs.TimeseriesWriter`): it takes every
+        block with ``add``, and ``close`` (complete) or ``abort`` (dropped) at the end
     reference : fills the reference of samples that have none (``coast``: the motion a
         flat floor would give)
     consumers : called with every block after the above (e.g. the log's reference)
@@ -82,13 +82,13 @@ class RunStream:
         t_end: float | None = None,
         *,
         keep: int | None = None,
-        timeseries: Path | None = None,
+        timeseries: Callable[[int], Any] | None = None,
         reference: ReferenceFn | None = None,
         consumers: Sequence[Callable[[SimResult], Any]] = (),
     ) -> None:
         self.metrics = MetricsAccumulator(t_end)
         self.keeper = ResultKeeper(keep)
-        self.timeseries_path = timeseries
+        self.timeseries = timeseries
         self.reference = reference
         self.consumers = list(consumers)
         self._writer: Any = None
@@ -103,12 +103,9 @@ class RunStream:
         self.n_thrusters = block.n_thrusters
         self.metrics.add(block)
         self.keeper.add(block)
-        if self.timeseries_path is not None:
+        if self.timeseries is not None:
             if self._writer is None:
-                from flatfloor.io.outputs import TimeseriesWriter
-
-                self._writer = TimeseriesWriter(self.timeseries_path, block.n_thrusters,
-                                                background=True)
+                self._writer = self.timeseries(block.n_thrusters)
             self._writer.add(block)
         for consume in self.consumers:
             consume(block)

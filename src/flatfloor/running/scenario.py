@@ -23,16 +23,16 @@ import numpy as np
 
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.result import SimResult
-from flatfloor.io.config import Config
+from flatfloor.config import Config
 from flatfloor.model.platform import Platform
 from flatfloor.runtime.node import Executor, period_from_rate, seconds_to_ns
 
 if TYPE_CHECKING:
+    from flatfloor.analysis.recorder import RunStream
     from flatfloor.control.allocation import Allocator
+    from flatfloor.control.roles import RoleClasses
     from flatfloor.control.trajectory import Trajectory
     from flatfloor.runtime.node import Node
-    from flatfloor.runtime.plugins import RoleClasses
-    from flatfloor.runtime.recorder import RunStream
     from flatfloor.sim.floor import FloorMap
     from flatfloor.sim.plant import PlantStats
 
@@ -142,7 +142,7 @@ def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None,
               stream: RunStream | None = None) -> RunOutcome:
     """Run the ``coast`` scenario in one process, lock-step (``on_tick``: see
     :data:`TickHook`; ``stream``: where the samples go, see :func:`run_stream`)."""
-    from flatfloor.runtime.recorder import Recorder
+    from flatfloor.analysis.recorder import Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
 
@@ -182,10 +182,10 @@ def run_coast(cfg: Config, floor: FloorMap, on_tick: TickHook | None = None,
 
 
 def run_stream(name: str, cfg: Config, **kwargs: Any) -> RunStream:
-    """The :class:`~flatfloor.runtime.recorder.RunStream` of a scenario: its metrics' time
+    """The :class:`~flatfloor.analysis.recorder.RunStream` of a scenario: its metrics' time
     span and (``coast``) its reference; ``kwargs`` as ``RunStream`` takes them (``keep``,
     ``timeseries``, ``consumers``). By default every sample is kept in memory."""
-    from flatfloor.runtime.recorder import RunStream
+    from flatfloor.analysis.recorder import RunStream
 
     if name == "coast":
         x0 = np.array(cfg.scenario.initial_state, dtype=float)
@@ -200,7 +200,7 @@ def plan_mission(m: Mission, cfg: Config) -> tuple[Trajectory, float]:
     from flatfloor.control.planner import Planner
     from flatfloor.control.trajectory import Trajectory
 
-    model = Platform.from_config(cfg.platform)
+    model = cfg.platform.to_platform()
     planner = Planner(model, cfg.planner, cfg.floor.area)
     t0 = time.perf_counter()
     if len(m.states) == 2 and not m.closed:
@@ -277,7 +277,7 @@ def tracking_setup(name: str, cfg: Config, check_roles: bool = True) -> Tracking
     implementation of every role is resolved and checked now (a one-line
     :class:`~flatfloor.errors.ConfigError` if one does not fit); otherwise each when its node
     is built (a process of the Zenoh runtime imports only its own)."""
-    from flatfloor.runtime.plugins import resolve_roles
+    from flatfloor.control.roles import resolve_roles
 
     roles = resolve_roles(cfg, check=check_roles)
     period = period_from_rate(cfg.controller.rate)
@@ -288,7 +288,7 @@ def tracking_setup(name: str, cfg: Config, check_roles: bool = True) -> Tracking
         duration_s=scenario_duration(name, cfg),
         period_ns=period,
         plant_period_ns=math.gcd(period, period_from_rate(cfg.sensors.rate)),
-        model=Platform.from_config(cfg.platform),
+        model=cfg.platform.to_platform(),
         roles=roles,
     )
 
@@ -309,9 +309,9 @@ def build_tracking_nodes(
     (its initial estimate) and the plant (its start); ``floor`` by the plant; ``stream``
     (where the recorder's samples go; default: all kept in memory) by the recorder.
     """
+    from flatfloor.analysis.recorder import ALL_PORTS, Recorder
     from flatfloor.control.allocation import allocator_for
     from flatfloor.control.nodes import ControllerNode, ModulatorNode, ObserverNode, PlannerNode
-    from flatfloor.runtime.recorder import ALL_PORTS, Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
 
@@ -406,7 +406,7 @@ def run_tracking(
 ) -> RunOutcome:
     """Plan and track a scenario in one process, lock-step (``on_tick``: see
     :data:`TickHook`; ``stream``: where the samples go, see :func:`run_stream`)."""
-    from flatfloor.runtime.recorder import Recorder
+    from flatfloor.analysis.recorder import Recorder
     from flatfloor.sim.plant import Plant
     from flatfloor.sim.sensors import MotionCapture
 
@@ -438,7 +438,7 @@ def check_start_on_floor(cfg: Config) -> None:
     from flatfloor.errors import ConfigError
 
     x0 = cfg.scenario.initial_state
-    half = np.array(cfg.floor.area) / 2 - Platform.from_config(cfg.platform).radius
+    half = np.array(cfg.floor.area) / 2 - cfg.platform.to_platform().radius
     if abs(x0[0]) > half[0] or abs(x0[1]) > half[1]:
         raise ConfigError(
             f"scenario.initial_state: ({x0[0]}, {x0[1]}) puts the platform outside the "
@@ -457,7 +457,7 @@ def run_scenario(
 
     check_start_on_floor(cfg)
     if cfg.sim.runtime.type == "zenoh":  # one process per node (the simulator loads the floor)
-        from flatfloor.runtime.process import run_zenoh
+        from flatfloor.running.zenoh import run_zenoh
 
         return run_zenoh(name, cfg, on_tick=on_tick)
     floor = load_floor(cfg.floor) if floor is None else floor

@@ -55,7 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.errors import FlatfloorError
-from flatfloor.runtime.messages import (
+from flatfloor.messages.types import (
     ControlRequest,
     Message,
     MocapPose,
@@ -67,6 +67,7 @@ from flatfloor.runtime.messages import (
     WheelCommand,
     WheelEncoder,
 )
+from flatfloor.model.se2 import quaternion_yaw
 
 WORLD_FRAME = "world"
 BODY_FRAME = "base_link"
@@ -633,8 +634,6 @@ def _struct(fmt: str) -> struct.Struct:
 
 
 def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
-    from flatfloor.sim.sensors import quaternion_yaw
-
     return quaternion_yaw(np.array([qw, qx, qy, qz]))
 
 

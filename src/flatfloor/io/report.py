@@ -126,9 +126,9 @@ class ReportRun:
 
 
 def _config_model(config: dict[str, Any] | None) -> Any:
-    """The :class:`~flatfloor.io.config.Config` of logged config data (defaults if None or
+    """The :class:`~flatfloor.config.Config` of logged config data (defaults if None or
     if it no longer validates)."""
-    from flatfloor.io.config import Config, build_config
+    from flatfloor.config import Config, build_config
 
     if config is None:
         return Config()
@@ -145,10 +145,9 @@ def _config_model(config: dict[str, Any] | None) -> Any:
 def geometry_of(config: dict[str, Any] | None) -> Geometry:
     """The platform of a configuration (as the controller models it; the default platform
     when there is no configuration)."""
-    from flatfloor.model.platform import Platform
 
     cfg = _config_model(config)
-    p = Platform.from_config(cfg.platform)
+    p = cfg.platform.to_platform()
     return Geometry(p.radius, np.array(p.positions), np.array(p.directions),
                     np.array(p.forces), float(cfg.plant.wheel_speed_limit))
 
@@ -190,7 +189,7 @@ def result_from_log(log: LogData) -> tuple[SimResult, dict[str, Any]]:
     ------
     ReportError : no truth and no motion-capture pose in the log
     """
-    from flatfloor.runtime.messages import (
+    from flatfloor.messages.types import (
         MocapPose,
         PlannedTrajectory,
         PlatformState,
@@ -346,7 +345,7 @@ def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    from flatfloor.io.atomic import atomic_write_with
+    from flatfloor.atomic import atomic_write_with
 
     atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     return path
@@ -611,7 +610,7 @@ def _config_yaml(config: dict[str, Any] | None) -> str:
 
 
 def _template(name: str) -> str:
-    return resources.files("flatfloor.analysis").joinpath(name).read_text("utf-8")
+    return resources.files("flatfloor.io").joinpath(name).read_text("utf-8")
 
 
 def _json_for_script(data: Any) -> str:
@@ -706,7 +705,7 @@ def write_report(runs: Sequence[ReportRun], out_dir: str | Path) -> dict[str, Pa
     Returns name → path of what was written.
     """
     from flatfloor.analysis.figures import save_figures
-    from flatfloor.io.atomic import atomic_write
+    from flatfloor.atomic import atomic_write
     from flatfloor.io.outputs import write_json
 
     out = Path(out_dir)

@@ -33,8 +33,8 @@ modulator   ``(forces, period_s, cfg)``                    ``reset()``,
                                                            ``step(t, f_request) -> bool[n]``
 =========== ============================================== =====================================
 
-``cfg`` is the role's config section (:class:`~flatfloor.io.config.ControllerConfig`,
-:class:`~flatfloor.io.config.ObserverConfig`, :class:`~flatfloor.io.config.ModulatorConfig`),
+``cfg`` is the role's config section (:class:`~flatfloor.config.ControllerConfig`,
+:class:`~flatfloor.config.ObserverConfig`, :class:`~flatfloor.config.ModulatorConfig`),
 ``platform`` the controller's :class:`~flatfloor.model.platform.Platform`, ``period_s`` the
 controller period [s], ``trajectory`` a :class:`~flatfloor.control.trajectory.Trajectory`,
 ``forces`` the thrust of each thruster, shape (n,) [N]. The built-in
@@ -65,14 +65,14 @@ from numpy.typing import ArrayLike, NDArray
 from flatfloor.errors import ConfigError
 
 if TYPE_CHECKING:
-    from flatfloor.control.trajectory import Trajectory
-    from flatfloor.io.config import (
+    from flatfloor.config import (
         Config,
         ControllerConfig,
         ModulatorConfig,
         ObserverConfig,
         SensorsConfig,
     )
+    from flatfloor.control.trajectory import Trajectory
     from flatfloor.model.platform import Platform
 
 Array = NDArray[np.float64]

@@ -3,14 +3,14 @@
 ``flatfloor run circle --runtime zenoh`` (``sim.runtime.type: zenoh``) runs
 :func:`run_zenoh`, the supervisor:
 
-1. it checks the configuration (the roles' implementations, :mod:`flatfloor.runtime.plugins`)
+1. it checks the configuration (the roles' implementations, :mod:`flatfloor.control.roles`)
    as the in-process run does, so a bad input fails before anything starts;
 2. it opens a Zenoh router listening on ``tcp/127.0.0.1:<free port>`` only (multicast and
    gossip scouting off) and starts one process per role — planner, observer, controller,
    modulator, simulator (``flatfloor node ROLE --lockstep``, each a Zenoh client of the
    router, listening on nothing);
 3. the simulator asks the planner for the trajectory (request/reply), finds the other nodes
-   and drives the run in lock-step (:mod:`flatfloor.runtime.process_node`): the same
+   and drives the run in lock-step (:mod:`flatfloor.running.zenoh_node`): the same
    executor, node order and messages as in one process, so the run is the same bit for bit;
 4. the supervisor watches the processes: when one dies the run ends with a one-line message
    naming it (exit status 1), the simulator writes what it recorded up to then, and every
@@ -38,8 +38,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flatfloor.errors import ConfigError, FlatfloorError
-from flatfloor.runtime.messages import Message
-from flatfloor.runtime.process_node import (
+from flatfloor.messages.types import Message
+from flatfloor.running.zenoh_node import (
     REMOTE_NODES,
     RESULT_ARRAYS,
     RESULT_INFO,
@@ -60,8 +60,8 @@ from flatfloor.runtime.zenoh_transport import (
 from flatfloor.sim.plant import PlantStats
 
 if TYPE_CHECKING:
-    from flatfloor.io.config import Config
-    from flatfloor.scenarios import RunOutcome, TickHook
+    from flatfloor.config import Config
+    from flatfloor.running.scenario import RunOutcome, TickHook
 
 STOP_GRACE_S = 5.0
 """How long a process may take to stop when asked before it is killed [s]."""
@@ -126,7 +126,7 @@ class ExecutorMirror:
 
     def apply(self, record: bytes) -> int:
         """Take in one tick record; return the time of the tick it holds [ns]."""
-        from flatfloor.io.ros_types import decode
+        from flatfloor.messages.ros import decode
 
         t_ns, clock_ns, stats, topics = unpack_tick_record(record)
         for topic, data in topics.items():
@@ -213,7 +213,7 @@ class _Children:
 def _load_outcome(setup: Any, run_dir: Path, wall0: float) -> tuple[RunOutcome, dict[str, Any]]:
     from flatfloor.analysis.result import SimResult
     from flatfloor.control.trajectory import Trajectory
-    from flatfloor.scenarios import tracking_outcome
+    from flatfloor.running.scenario import tracking_outcome
 
     info = dict(unpack_json((run_dir / RESULT_INFO).read_bytes()))
     with np.load(run_dir / RESULT_ARRAYS) as a:
@@ -252,7 +252,7 @@ def run_zenoh(
     ----------
     name : the scenario (circle, semicircle, line)
     cfg : the run's configuration (``sim.runtime`` for realtime and timeouts)
-    on_tick : called as in the in-process run (:data:`flatfloor.scenarios.TickHook`), with an
+    on_tick : called as in the in-process run (:data:`flatfloor.running.scenario.TickHook`), with an
         :class:`ExecutorMirror` of the simulator's executor, as its tick records arrive
     log : where progress lines go (default: stderr)
 
@@ -264,8 +264,8 @@ def run_zenoh(
     """
     import yaml
 
-    from flatfloor.io.config import config_to_dict
-    from flatfloor.scenarios import tracking_setup
+    from flatfloor.config import config_to_dict
+    from flatfloor.running.scenario import tracking_setup
 
     if name == "coast":
         raise ConfigError("sim.runtime.type: coast has no control nodes; run it in one process")

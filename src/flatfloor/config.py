@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 import yaml
 from pydantic import (
     AfterValidator,
@@ -29,6 +30,7 @@ from pydantic import (
 )
 
 from flatfloor.errors import ConfigError
+from flatfloor.model.platform import ESA_LAYOUT, Platform
 
 SECTIONS = (
     "platform",
@@ -95,6 +97,51 @@ class PlatformConfig(Section):
     wheel_torque_limit: Positive = 1.44
     wheel_speed_limit: Positive = Field(62.83185307179586, description="[rad/s] (600 rpm)")
     pad_radius: Positive = Field(0.25, description="radius of the three air-bearing pads' circle")
+
+    def thruster_specs(self) -> list[tuple[tuple[float, float], tuple[float, float], float]]:
+        """(position [m], unit direction, force [N]) of each thruster, body frame."""
+        if self.thrusters is None:
+            r = self.thruster_arm
+            return [((p[0] * r, p[1] * r), d, self.thruster_force) for p, d in ESA_LAYOUT]
+        out = []
+        for t in self.thrusters:
+            n = math.hypot(*t.direction)
+            out.append((
+                (float(t.position[0]), float(t.position[1])),
+                (t.direction[0] / n, t.direction[1] / n),
+                float(t.force if t.force is not None else self.thruster_force),
+            ))
+        return out
+
+    def to_platform(self) -> Platform:
+        """The :class:`~flatfloor.model.platform.Platform` this section describes.
+
+        For a ``plant:`` section the per-thruster force scales, direction (angle) errors and
+        position errors are applied to the geometry.
+        """
+        specs = self.thruster_specs()
+        pos = np.array([s[0] for s in specs], dtype=float).reshape(-1, 2)
+        dirs = np.array([s[1] for s in specs], dtype=float).reshape(-1, 2)
+        forces = np.array([s[2] for s in specs], dtype=float)
+        scale = getattr(self, "thruster_force_scale", None)
+        if scale is not None:
+            forces = forces * np.asarray(scale, dtype=float)
+        angle = getattr(self, "thruster_angle_error_deg", None)
+        if angle is not None:
+            a = np.radians(np.asarray(angle, dtype=float))
+            c, s = np.cos(a), np.sin(a)
+            dirs = np.column_stack(
+                (c * dirs[:, 0] - s * dirs[:, 1], s * dirs[:, 0] + c * dirs[:, 1])
+            )
+        offset = getattr(self, "thruster_position_error", None)
+        if offset is not None:
+            pos = pos + np.asarray(offset, dtype=float).reshape(-1, 2)
+        return Platform(
+            mass=self.mass, inertia=self.inertia, wheel_inertia=self.wheel_inertia,
+            radius=self.radius, positions=pos, directions=dirs, forces=forces,
+            wheel_torque_limit=self.wheel_torque_limit,
+            wheel_speed_limit=self.wheel_speed_limit, pad_radius=self.pad_radius,
+        )
 
 
 class ThrusterFault(Section):
@@ -176,7 +223,7 @@ class ControllerConfig(Section):
     )
     params: dict[str, Any] = Field(
         default_factory=dict,
-        description="settings of a plug-in implementation (see flatfloor.runtime.plugins); "
+        description="settings of a plug-in implementation (see flatfloor.control.roles); "
         "the implementation validates them",
     )
     rate: Positive = Field(10.0, description="controller rate [Hz]")
@@ -224,7 +271,7 @@ class ModulatorConfig(Section):
     )
     params: dict[str, Any] = Field(
         default_factory=dict,
-        description="settings of a plug-in implementation (see flatfloor.runtime.plugins); "
+        description="settings of a plug-in implementation (see flatfloor.control.roles); "
         "the implementation validates them",
     )
     min_on: NonNegative = 0.1
@@ -249,7 +296,7 @@ class ObserverConfig(Section):
     )
     params: dict[str, Any] = Field(
         default_factory=dict,
-        description="settings of a plug-in implementation (see flatfloor.runtime.plugins); "
+        description="settings of a plug-in implementation (see flatfloor.control.roles); "
         "the implementation validates them",
     )
     accel_noise: NonNegative = Field(
@@ -308,7 +355,7 @@ class ScenarioConfig(Section):
 
 
 class RuntimeConfig(Section):
-    """How the nodes run (``sim.runtime``; see :mod:`flatfloor.runtime.process`)."""
+    """How the nodes run (``sim.runtime``; see :mod:`flatfloor.running.zenoh`)."""
 
     type: Literal["inproc", "zenoh"] = Field(
         "inproc",
@@ -499,10 +546,8 @@ def _largest_direction_gap(directions: list[tuple[float, float]]) -> float:
 
 
 def _check_consistency(cfg: Config, source: str) -> None:
-    from flatfloor.model.platform import thruster_specs
-
     for section in ("platform", "plant"):
-        dirs = [d for _, d, _ in thruster_specs(getattr(cfg, section))]
+        dirs = [d for _, d, _ in getattr(cfg, section).thruster_specs()]
         gap = _largest_direction_gap(dirs)
         if gap >= math.pi - 1e-9:
             raise ConfigError(
@@ -510,7 +555,7 @@ def _check_consistency(cfg: Config, source: str) -> None:
                 f"every direction (their directions leave a {math.degrees(gap):.0f}° gap; "
                 "they must not all lie in one half-plane)"
             )
-    n = len(thruster_specs(cfg.plant))
+    n = len(cfg.plant.thruster_specs())
     for key in ("thruster_force_scale", "thruster_angle_error_deg", "thruster_position_error"):
         value = getattr(cfg.plant, key)
         if value is not None and len(value) != n:
@@ -532,7 +577,7 @@ def _check_consistency(cfg: Config, source: str) -> None:
             raise ConfigError(f"{source}: sensors.fault_schedule.{k}: end is before start")
         if sf.fault == "latency" and sf.magnitude < 0:
             raise ConfigError(f"{source}: sensors.fault_schedule.{k}.magnitude: negative latency")
-    if cfg.platform.thrusters is not None and len(thruster_specs(cfg.platform)) != n:
+    if cfg.platform.thrusters is not None and len(cfg.platform.thruster_specs()) != n:
         raise ConfigError(f"{source}: plant and platform must list the same number of thrusters")
 
 
