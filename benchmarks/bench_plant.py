@@ -78,7 +78,7 @@ def bench_kernel() -> None:
 
 def bench_loop() -> None:
     """The coast scenario's loop in one process: plant, sensors and recorder, no outputs."""
-    from flatfloor.running.scenario import run_scenario
+    from flatfloor.running.execute import run_scenario
 
     print(f"coast scenario loop in-process, {SIM_S:.0f} s (plant + sensors + recorder)")
     for floor in ("flat", "default"):

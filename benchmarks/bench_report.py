@@ -39,7 +39,7 @@ def main() -> None:
     from flatfloor.config import config_to_dict, load_config
     from flatfloor.io.mcap_log import McapLog, TopicLogger, read_log, start_metadata
     from flatfloor.io.report import run_from_log, write_report
-    from flatfloor.running.scenario import run_scenario
+    from flatfloor.running.execute import run_scenario
     from flatfloor.runtime.node import period_from_rate
     from flatfloor.sim.floor import load_floor
 
@@ -125,7 +125,7 @@ def main() -> None:
 
 def _hook_time(cfg, floor, period, path, repeat) -> float:
     from flatfloor.io.mcap_log import McapLog, TopicLogger
-    from flatfloor.running.scenario import run_scenario
+    from flatfloor.running.execute import run_scenario
 
     best = float("inf")
     for _ in range(repeat):

@@ -22,7 +22,7 @@ from machine import describe_machine
 
 from flatfloor.config import load_config
 from flatfloor.io.outputs import timeseries_table
-from flatfloor.running.scenario import run_scenario
+from flatfloor.running.execute import run_scenario
 from flatfloor.running.zenoh_node import summarize_deadlines
 
 WALL_KEYS = ("wall_time_s", "plan_time_s")

@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-SCENARIOS = ("circle", "line", "semicircle", "coast")
+from flatfloor.scenarios import registry
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -26,15 +26,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="flatfloor",
         description="Simulate and control air-bearing platforms on a flat-floor testbed.",
     )
-    from flatfloor import __version__
+    from flatfloor._version import __version__
 
     parser.add_argument("--version", action="version", version=f"flatfloor {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
     run = sub.add_parser("run", help="run a scenario and write metrics, timeseries and figures")
-    run.add_argument("scenario", choices=SCENARIOS, metavar="SCENARIO",
-                     help="one of: " + ", ".join(SCENARIOS))
+    scenarios = registry.names()
+    run.add_argument("scenario", choices=scenarios, metavar="SCENARIO",
+                     help="one of: " + ", ".join(scenarios))
     run.add_argument("--floor", metavar="flat|default|PATH.png",
                      help="floor height map (sets floor.map)")
     run.add_argument("--seed", type=int, help="random seed (sets seed)")
@@ -63,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from flatfloor.commands.sweep import add_sweep_parser
 
-    add_sweep_parser(sub, SCENARIOS, _common)
+    add_sweep_parser(sub, scenarios, _common)
     add_node_parser(sub, _common)
     return parser
 

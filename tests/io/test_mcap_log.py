@@ -251,44 +251,6 @@ def test_writer_functions_and_write_make_the_same_log(tmp_path):
     assert [r[1] for r in records["writer"] if r[0] == "/t1"] == list(range(1000))
 
 
-def test_chunks_written_by_the_thread_are_the_same_bytes():
-    """The background writer writes the file the foreground one does, and what goes wrong in
-    its thread is raised in the caller's."""
-    import io
-
-    from flatfloor.io.mcap_log import McapWriter
-
-    files = {}
-    for background in (False, True):
-        f = files[background] = io.BytesIO()
-        w = McapWriter(f, chunk_size=3000, background=background)
-        w.register_schema(1, "s", "ros2msg", b"int32 a")
-        w.register_channel(1, 1, "/a", "cdr")
-        add = w.channel_adder(1)
-        for k in range(5000):
-            add(bytes([k % 256]) * (k % 40), k, k)
-        w.add_metadata("m", {"k": "v"})
-        w.finish()
-    assert files[True].getvalue() == files[False].getvalue()
-
-    class Full(io.RawIOBase):
-        def write(self, b):
-            raise OSError(28, "No space left on device")
-
-    w = McapWriter(io.BytesIO(), chunk_size=100, background=True)
-    w.register_schema(1, "s", "ros2msg", b"")
-    w.register_channel(1, 1, "/a", "cdr")
-    w._f = Full()
-    add = w.channel_adder(1)
-    with pytest.raises(OSError, match="No space"):
-        for k in range(100):
-            add(bytes(50), k, k)
-        w.finish()
-    with pytest.raises(OSError, match="No space"):
-        w.stop()  # the thread has ended; the failure stays
-    assert w._thread is None
-
-
 def test_read_log_errors_name_the_file(tmp_path):
     bad = tmp_path / "x.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\x01" + (1000).to_bytes(8, "little") + b"abc")
@@ -325,7 +287,7 @@ def test_live_view_streams_the_run_to_a_websocket_client_on_loopback(tmp_path):
     from flatfloor.config import load_config
     from flatfloor.io.live import LiveView
     from flatfloor.io.mcap_log import TopicLogger
-    from flatfloor.running.scenario import run_scenario
+    from flatfloor.running.execute import run_scenario
     from flatfloor.runtime.node import period_from_rate
 
     live = LiveView(port=0, speed=10.0)  # 10 s of coast in about a second

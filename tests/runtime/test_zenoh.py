@@ -20,7 +20,8 @@ from flatfloor.cli import main
 from flatfloor.config import load_config
 from flatfloor.messages.ros import decode
 from flatfloor.messages.types import ControlRequest, ThrusterCommand
-from flatfloor.running.scenario import build_tracking_nodes, tracking_setup
+from flatfloor.running.description import describe
+from flatfloor.running.nodes import build_nodes
 from flatfloor.running.zenoh_node import describe_remote
 from flatfloor.runtime.zenoh_transport import (
     ATTACHMENT_MAGIC,
@@ -92,8 +93,8 @@ def test_a_reader_rejects_and_counts_malformed_messages(bus):
 
 def test_a_malformed_message_on_a_lockstep_topic_is_rejected_counted_and_not_fatal(bus):
     node_side, sim, ext = bus(), bus(), bus()
-    setup = tracking_setup("circle", load_config())
-    modulator = build_tracking_nodes(setup, only=("modulator",))["modulator"]
+    setup = describe("circle", load_config())
+    modulator = build_nodes(setup, only=("modulator",))["modulator"]
     host = NodeHost(node_side, [modulator], lockstep=True, n_thrusters=8)
     host.declare_lockstep()
     errors = []

@@ -40,6 +40,8 @@ from flatfloor.campaign.dispersion import Dispersion, Value, format_value, parse
 from flatfloor.campaign.errors import CampaignError
 from flatfloor.config import Config, build_config, config_to_dict, load_config, parse_override
 from flatfloor.errors import ConfigError
+from flatfloor.running.description import check_start_on_floor
+from flatfloor.scenarios import registry
 
 __all__ = ["Campaign", "ResolvedCampaign", "RunSpec", "resolve", "JOURNAL_FORMAT"]
 
@@ -59,7 +61,7 @@ class Campaign:
 
     Parameters
     ----------
-    scenario : one of :data:`flatfloor.running.scenario.SCENARIOS`.
+    scenario : one of :func:`flatfloor.scenarios.registry.names`.
     runs : number of runs N (runs 0 … N−1).
     dispersions : parsed ``--disperse`` expressions, in column order.
     criteria : success criteria, ANDed.
@@ -240,9 +242,7 @@ class ResolvedCampaign:
         _absolute_map(raw)
         try:
             cfg = build_config(raw, f"run {i}")
-            from flatfloor.running.scenario import check_start_on_floor
-
-            check_start_on_floor(cfg)
+            check_start_on_floor(cfg, cfg.platform.to_platform())
         except ConfigError as e:
             raise CampaignError(
                 f"--disperse: {e}; the config rejects this draw ({'; '.join(drawn)}): narrow "
@@ -254,7 +254,7 @@ class ResolvedCampaign:
         """Check every run's draws (default all N) against the config schema, and load each
         distinct floor once: a bad draw or an unreadable height map is reported before
         anything runs. (The specs are not kept: :meth:`spec` makes one again in 0.2 ms.)"""
-        from flatfloor.campaign.worker import floor_for
+        from flatfloor.campaign.floors import floor_for
 
         seen: set[tuple[Any, ...]] = set()
         for i in range(self.campaign.runs) if indices is None else indices:
@@ -266,7 +266,7 @@ class ResolvedCampaign:
 
     def header(self) -> dict[str, Any]:
         """The journal's first line: the fingerprint and what it is made of."""
-        from flatfloor import __version__
+        from flatfloor._version import __version__
 
         return {
             "type": "campaign",
@@ -330,11 +330,10 @@ def resolve(campaign: Campaign) -> ResolvedCampaign:
     ------
     CampaignError, ConfigError : a bad scenario, run count, seed, config or dispersion.
     """
-    from flatfloor.running.scenario import SCENARIOS
-
     c = campaign
-    if c.scenario not in SCENARIOS:
-        raise CampaignError(f"unknown scenario {c.scenario!r} (have {', '.join(SCENARIOS)})")
+    if c.scenario not in registry.names():
+        raise CampaignError(
+            f"unknown scenario {c.scenario!r} (have {', '.join(registry.names())})")
     if c.runs < 1:
         raise CampaignError(f"--runs {c.runs}: a campaign needs at least one run")
     if c.seed < 0:

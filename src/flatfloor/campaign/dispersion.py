@@ -394,7 +394,7 @@ def _distribution(text: str, name: str, args: list[Value]) -> Distribution:
 def _check_key(text: str, key: str) -> None:
     import difflib
 
-    from flatfloor.config import SECTIONS, Config
+    from flatfloor.config import SECTIONS, section_keys
 
     if key == "seed":
         return
@@ -403,7 +403,9 @@ def _check_key(text: str, key: str) -> None:
         close = difflib.get_close_matches(section, [*SECTIONS, "seed"], n=1, cutoff=0.6)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise _fail(text, f"unknown config section {section!r}{hint}")
-    fields = list(Config.model_fields[section].annotation.model_fields)  # type: ignore[union-attr]
+    # of a role's section, the keys of any of its types: a draw's config is validated
+    # against the type it names (a key of another type is an error naming both)
+    fields = section_keys(section)
     if field not in fields:
         close = difflib.get_close_matches(field, fields, n=1, cutoff=0.6)
         hint = f" (did you mean {section}.{close[0]}?)" if close else ""

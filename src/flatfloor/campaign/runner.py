@@ -242,7 +242,7 @@ def _execute(backend: Backend, specs: Iterator[RunSpec], n_todo: int, journal: J
 
 def _summary(resolved: ResolvedCampaign, table: CampaignTable, backend: Backend,
              report: CampaignReport, elapsed: float) -> dict[str, Any]:
-    from flatfloor import __version__
+    from flatfloor._version import __version__
 
     c = resolved.campaign
     stats = summarize(table, c.criteria, c.runs)

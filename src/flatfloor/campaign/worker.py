@@ -2,10 +2,11 @@
 
 Runs share no state: each builds its own plant, sensors and controller from its own config
 and seed. What a process keeps between runs is read-only or a pure cache: the floor maps it
-has loaded (:func:`floor_for`, once per process and map) and the planner's NLP cache (a
-function of the platform and solver settings only), so a run's result does not depend on which
-runs the process did before. One run at a time per process: a Dask worker started with several
-threads still runs them one after another (the planner's cached solvers are not thread-safe).
+has loaded (:func:`~flatfloor.campaign.floors.floor_for`, once per process and map) and the
+planner's NLP cache (a function of the platform and solver settings only), so a run's result
+does not depend on which runs the process did before. One run at a time per process: a Dask
+worker started with several threads still runs them one after another (the planner's cached
+solvers are not thread-safe).
 """
 
 from __future__ import annotations
@@ -18,16 +19,16 @@ import threading
 import time
 from typing import TYPE_CHECKING, Any
 
+from flatfloor.campaign.floors import floor_for
 from flatfloor.campaign.journal import RunRecord
+from flatfloor.running.description import describe
+from flatfloor.running.execute import execute
 
 if TYPE_CHECKING:
     from flatfloor.campaign.definition import RunSpec
-    from flatfloor.config import FloorConfig
-    from flatfloor.sim.floor import FloorMap
 
 __all__ = ["execute_run", "floor_for", "init_worker"]
 
-_FLOORS: dict[tuple[Any, ...], FloorMap] = {}
 _RUN_LOCK = threading.Lock()
 
 
@@ -49,17 +50,6 @@ def init_worker() -> None:
     threading.Thread(target=watch, name="flatfloor-parent-watch", daemon=True).start()
 
 
-def floor_for(cfg: FloorConfig) -> FloorMap:
-    """The floor map of ``cfg``, loaded once per process."""
-    from flatfloor.sim.floor import load_floor
-
-    key = (cfg.map, cfg.size, cfg.height_range)
-    floor = _FLOORS.get(key)
-    if floor is None:
-        floor = _FLOORS[key] = load_floor(cfg)
-    return floor
-
-
 def _clean(metrics: dict[str, Any]) -> dict[str, Any]:
     return {
         k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -70,13 +60,11 @@ def _clean(metrics: dict[str, Any]) -> dict[str, Any]:
 def execute_run(spec: RunSpec) -> RunRecord:
     """Run one campaign run; an error inside the run (an infeasible plan, a diverging
     simulation) is recorded in the returned record, not raised."""
-    from flatfloor.running.scenario import run_scenario
-
     worker = f"{socket.gethostname()}:{os.getpid()}"
     with _RUN_LOCK:
         t0, c0 = time.perf_counter(), time.process_time()
         try:
-            outcome = run_scenario(spec.scenario, spec.config, floor_for(spec.config.floor))
+            outcome = execute(describe(spec.scenario, spec.config), floor_for(spec.config.floor))
         except Exception as e:  # noqa: BLE001 - any failure of the run is the run's result
             message = " ".join(str(e).split()) or type(e).__name__
             return RunRecord(

@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from flatfloor.errors import ConfigError
+from flatfloor.scenarios import registry
 
 ROLES = ("simulator", "planner", "observer", "controller", "modulator")
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
-TRACKING = ("circle", "line", "semicircle")
 
 
 def add_runtime_options(p: argparse.ArgumentParser) -> None:
@@ -32,16 +32,6 @@ def add_runtime_options(p: argparse.ArgumentParser) -> None:
                    "misses per node (sets sim.runtime.realtime)")
 
 
-def runtime_overrides(args: argparse.Namespace) -> list[str]:
-    """The ``--set`` overrides of ``--runtime`` and ``--realtime``."""
-    out = []
-    if getattr(args, "runtime", None):
-        out.append(f"sim.runtime.type={args.runtime}")
-    if getattr(args, "realtime", False):
-        out.append("sim.runtime.realtime=true")
-    return out
-
-
 def add_node_parser(sub: Any, common: Any) -> None:
     """The ``node`` subcommand (``sub``: the CLI's subparsers; ``common``: adds --config,
     --set, --debug)."""
@@ -51,8 +41,9 @@ def add_node_parser(sub: Any, common: Any) -> None:
         description=__doc__.split("\n\n")[1] if __doc__ else None,
     )
     p.add_argument("role", choices=ROLES, metavar="ROLE", help="one of: " + ", ".join(ROLES))
-    p.add_argument("--scenario", default="circle", choices=TRACKING,
-                   help="the mission the planner plans (default circle)")
+    p.add_argument("--scenario", default="circle", choices=registry.names(),
+                   metavar="SCENARIO",
+                   help="the mission the planner plans, a tracking scenario (default circle)")
     p.add_argument("--floor", metavar="flat|default|PATH.png", help="sets floor.map")
     p.add_argument("--seed", type=int, help="sets seed")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
@@ -91,7 +82,7 @@ def _state(text: str) -> list[float]:
 
 def run_node(args: argparse.Namespace) -> int:
     from flatfloor.running import zenoh_node as pn
-    from flatfloor.running.scenario import tracking_setup
+    from flatfloor.running.description import describe
     from flatfloor.runtime.zenoh_transport import open_session
 
     overrides = list(args.set or [])
@@ -108,8 +99,9 @@ def run_node(args: argparse.Namespace) -> int:
     if args.lockstep and not (args.connect and args.run_dir):
         raise ConfigError("--lockstep: needs --connect and --run-dir (it is started by "
                           "flatfloor run --runtime zenoh)")
-    setup = tracking_setup(args.scenario, cfg, check_roles=False)
+    setup = describe(args.scenario, cfg, check_roles=False)
     if args.role in ("observer", "controller", "modulator"):
+        assert setup.roles is not None
         setup.roles.cls(args.role)  # its implementation only: a one-line error if it is bad
     pn.install_stop_handlers(watch_parent=args.lockstep)
     connect = tuple(args.connect) or (() if args.listen else (DEFAULT_CONNECT,))

@@ -36,9 +36,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import yaml
+import zenoh
 
+from flatfloor.analysis.result import SimResult
+from flatfloor.config import config_to_dict
+from flatfloor.control.trajectory import Trajectory
 from flatfloor.errors import ConfigError, FlatfloorError
+from flatfloor.messages.ros import decode
 from flatfloor.messages.types import Message
+from flatfloor.running.description import RunDescription
+from flatfloor.running.outcome import RunOutcome, run_outcome
 from flatfloor.running.zenoh_node import (
     REMOTE_NODES,
     RESULT_ARRAYS,
@@ -60,8 +68,7 @@ from flatfloor.runtime.zenoh_transport import (
 from flatfloor.sim.plant import PlantStats
 
 if TYPE_CHECKING:
-    from flatfloor.config import Config
-    from flatfloor.running.scenario import RunOutcome, TickHook
+    from flatfloor.running.inproc import TickHook
 
 STOP_GRACE_S = 5.0
 """How long a process may take to stop when asked before it is killed [s]."""
@@ -126,8 +133,6 @@ class ExecutorMirror:
 
     def apply(self, record: bytes) -> int:
         """Take in one tick record; return the time of the tick it holds [ns]."""
-        from flatfloor.messages.ros import decode
-
         t_ns, clock_ns, stats, topics = unpack_tick_record(record)
         for topic, data in topics.items():
             try:
@@ -210,19 +215,16 @@ class _Children:
             log.close()
 
 
-def _load_outcome(setup: Any, run_dir: Path, wall0: float) -> tuple[RunOutcome, dict[str, Any]]:
-    from flatfloor.analysis.result import SimResult
-    from flatfloor.control.trajectory import Trajectory
-    from flatfloor.running.scenario import tracking_outcome
-
+def _load_outcome(desc: RunDescription, run_dir: Path, wall0: float
+                  ) -> tuple[RunOutcome, dict[str, Any]]:
     info = dict(unpack_json((run_dir / RESULT_INFO).read_bytes()))
     with np.load(run_dir / RESULT_ARRAYS) as a:
         arrays = {k: a[k] for k in a.files}
     result = SimResult(arrays["t"], arrays["x"], arrays["x_ref"], arrays["x_est"], arrays["y"],
                        arrays["u"])
     traj = Trajectory(arrays["traj_t"], arrays["traj_x"], arrays["traj_u"], arrays["traj_dx"])
-    outcome = tracking_outcome(
-        setup, result, PlantStats(**info["plant_stats"]),
+    outcome = run_outcome(
+        desc, result, PlantStats(**info["plant_stats"]),
         wall_time_s=time.perf_counter() - wall0, plan_time_s=float(info["plan_time_s"]),
         trajectory=traj, mocap_dropped=int(info["mocap_dropped"]), events=info["events"],
     )
@@ -239,8 +241,7 @@ def _load_outcome(setup: Any, run_dir: Path, wall0: float) -> tuple[RunOutcome, 
 
 
 def run_zenoh(
-    name: str,
-    cfg: Config,
+    desc: RunDescription,
     *,
     on_tick: TickHook | None = None,
     log: Callable[[str], None] | None = None,
@@ -250,9 +251,9 @@ def run_zenoh(
 
     Parameters
     ----------
-    name : the scenario (circle, semicircle, line)
-    cfg : the run's configuration (``sim.runtime`` for realtime and timeouts)
-    on_tick : called as in the in-process run (:data:`flatfloor.running.scenario.TickHook`), with an
+    desc : the run (a tracking scenario; ``sim.runtime`` of its config for realtime and
+        timeouts)
+    on_tick : called as in the in-process run (:data:`flatfloor.running.inproc.TickHook`), with an
         :class:`ExecutorMirror` of the simulator's executor, as its tick records arrive
     log : where progress lines go (default: stderr)
 
@@ -262,16 +263,12 @@ def run_zenoh(
     NodeFailure : a node died, stopped answering or failed, or the run was interrupted; its
         ``outcome`` holds what was recorded up to then
     """
-    import yaml
-
-    from flatfloor.config import config_to_dict
-    from flatfloor.running.scenario import tracking_setup
-
-    if name == "coast":
-        raise ConfigError("sim.runtime.type: coast has no control nodes; run it in one process")
+    if not desc.tracking:
+        raise ConfigError(
+            f"sim.runtime.type: {desc.name} has no control nodes; run it in one process")
+    cfg, name = desc.cfg, desc.name
     wall0 = time.perf_counter()
     say = log or (lambda line: print(line, file=sys.stderr, flush=True))
-    setup = tracking_setup(name, cfg)
     run_dir = Path(tempfile.mkdtemp(prefix="flatfloor-zenoh-"))
     config_file = run_dir / "config.yaml"
     config_file.write_text(yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
@@ -288,13 +285,11 @@ def run_zenoh(
         shutil.rmtree(run_dir, ignore_errors=True)
         raise TransportError("zenoh: cannot listen on any free port of 127.0.0.1")
 
-    import zenoh
-
     status_sub = session.declare_subscriber(topic_key(STATUS_KEY), zenoh.handlers.RingChannel(64))
     # the ring never blocks the router; 2^20 ticks is a day at 10 Hz, drained every 50 ms
     ticks_sub = session.declare_subscriber(topic_key(TICKS_KEY),
                                            zenoh.handlers.RingChannel(1 << 20))
-    mirror = ExecutorMirror(setup.plant_period_ns)
+    mirror = ExecutorMirror(desc.plant_period_ns)
 
     def drain_ticks() -> int:
         n = 0
@@ -358,7 +353,7 @@ def run_zenoh(
             time.sleep(0.02)
         children.stop_all()
         if (run_dir / RESULT_INFO).exists():
-            outcome, info = _load_outcome(setup, run_dir, wall0)
+            outcome, info = _load_outcome(desc, run_dir, wall0)
             if failure is None and info.get("failure"):
                 failure = str(info["failure"])
                 status = 130 if failure.startswith("interrupted") else 1

@@ -32,13 +32,19 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from types import SimpleNamespace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import zenoh
 
+from flatfloor.analysis.recorder import Recorder
+from flatfloor.control.nodes import message_trajectory, trajectory_message
+from flatfloor.control.trajectory import Trajectory
 from flatfloor.messages.types import Message, PlannedTrajectory
+from flatfloor.running.description import RunDescription
+from flatfloor.running.nodes import SIMULATOR_NODES, build_nodes, node_names
+from flatfloor.running.outcome import run_events
+from flatfloor.running.planning import plan_mission
 from flatfloor.runtime.node import NS_PER_S, Executor, Node
 from flatfloor.runtime.zenoh_transport import (
     MESSAGE_TYPES,
@@ -60,15 +66,14 @@ from flatfloor.runtime.zenoh_transport import (
     unpack_json,
     warm_up,
 )
-
-if TYPE_CHECKING:
-    from flatfloor.running.scenario import TrackingSetup
+from flatfloor.sim.floor import load_floor
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.sensors import MotionCapture
 
 ROLES = ("planner", "observer", "controller", "modulator", "simulator")
 """The processes of a Zenoh run, in the order they are started."""
 REMOTE_NODES = ("observer", "controller", "modulator")
 """The nodes the simulator steps over Zenoh."""
-SIMULATOR_NODES = ("mocap", "wheel_encoder", "recorder", "plant")
 PLANNER_SERVICE = "/planner/get_trajectory"
 STATUS_KEY = "_flatfloor/status"
 TICKS_KEY = "_flatfloor/ticks"
@@ -125,12 +130,9 @@ def fetch_trajectory(
         time.sleep(0.05)
 
 
-def serve_planner(setup: TrackingSetup, session: Any, namespace: str) -> None:
+def serve_planner(desc: RunDescription, session: Any, namespace: str) -> None:
     """Plan the mission, then answer trajectory requests until stopped."""
-    from flatfloor.control.nodes import trajectory_message
-    from flatfloor.running.scenario import plan_mission
-
-    traj, plan_time = plan_mission(setup.mission, setup.cfg)
+    traj, plan_time = plan_mission(desc)
     msg = trajectory_message(0, traj)
     payload = encode_message(msg)
     meta = pack_json({"plan_time_s": plan_time})
@@ -148,29 +150,23 @@ def serve_planner(setup: TrackingSetup, session: Any, namespace: str) -> None:
 
 
 def _start_state(args_state: list[float] | None, traj: PlannedTrajectory | None) -> Any:
-    from flatfloor.control.trajectory import Trajectory
-
     if args_state is not None:  # a stand-in holding the state: only its x[0] is used
         x = np.tile(np.asarray(args_state, dtype=float).reshape(1, 7), (2, 1))
         return Trajectory(np.array([0.0, 1.0]), x, np.zeros((2, 1)), np.zeros((2, 7)))
     assert traj is not None
-    from flatfloor.control.nodes import message_trajectory
-
     return message_trajectory(traj)
 
 
 def build_role_node(
     role: str,
-    setup: TrackingSetup,
+    desc: RunDescription,
     session: Any,
     namespace: str,
     initial_state: list[float] | None = None,
 ) -> tuple[Node, dict[str, Message]]:
     """The node of ``observer``, ``controller`` or ``modulator`` and the inputs it is given
     rather than reading a topic (the controller's trajectory)."""
-    from flatfloor.running.scenario import build_tracking_nodes
-
-    timeout = setup.cfg.sim.runtime.startup_timeout
+    timeout = desc.cfg.sim.runtime.startup_timeout
     given: dict[str, Message] = {}
     traj = None
     if role == "controller" or (role == "observer" and initial_state is None):
@@ -180,13 +176,13 @@ def build_role_node(
             given["trajectory"] = traj_msg
     elif role == "observer":
         traj = _start_state(initial_state, None)
-    node = build_tracking_nodes(setup, trajectory=traj, only=(role,))[role]
+    node = build_nodes(desc, trajectory=traj, only=(role,))[role]
     return node, given
 
 
 def serve_role(
     role: str,
-    setup: TrackingSetup,
+    desc: RunDescription,
     session: Any,
     *,
     namespace: str = "",
@@ -197,16 +193,16 @@ def serve_role(
 ) -> dict[str, Any]:
     """Run the node of ``role`` (observer, controller, modulator) until the run's end
     (lock-step) or ``duration_s`` / a signal (wall clock); return its report."""
-    node, given = build_role_node(role, setup, session, namespace, initial_state)
+    node, given = build_role_node(role, desc, session, namespace, initial_state)
     host = NodeHost(
         session, [node], namespace=namespace, lockstep=lockstep,
-        n_thrusters=setup.model.n_thrusters, given=given, stamp_offset_ns=stamp_offset_ns,
+        n_thrusters=desc.model.n_thrusters, given=given, stamp_offset_ns=stamp_offset_ns,
     )
     host.warm_up()
     try:
         if lockstep:
             host.declare_lockstep()
-            host.serve_lockstep(setup.cfg.sim.runtime.step_timeout)
+            host.serve_lockstep(desc.cfg.sim.runtime.step_timeout)
         else:
             try:
                 host.serve_wallclock(duration_s)
@@ -275,7 +271,7 @@ def write_result(run_dir: Path, arrays: Mapping[str, np.ndarray], info: Mapping[
 
 
 def run_simulator_lockstep(
-    setup: TrackingSetup,
+    desc: RunDescription,
     session: Any,
     run_dir: Path,
     *,
@@ -291,24 +287,18 @@ def run_simulator_lockstep(
     Returns 0 when the run completed, 3 when a node was lost (the result holds the part
     that ran and the reason), 130 when interrupted.
     """
-    from flatfloor.analysis.recorder import Recorder
-    from flatfloor.running.scenario import TRACKING_NODES, build_tracking_nodes, run_events
-    from flatfloor.sim.floor import load_floor
-    from flatfloor.sim.plant import Plant
-    from flatfloor.sim.sensors import MotionCapture
-
-    rt = setup.cfg.sim.runtime
-    floor = load_floor(setup.cfg.floor)
+    rt = desc.cfg.sim.runtime
+    floor = load_floor(desc.cfg.floor)
     traj_msg, plan_time = fetch_trajectory(session, namespace, rt.startup_timeout)
     traj = _start_state(None, traj_msg)
-    local = build_tracking_nodes(setup, trajectory=traj, floor=floor, only=SIMULATOR_NODES)
+    local = build_nodes(desc, trajectory=traj, floor=floor, only=SIMULATOR_NODES)
     plant, mocap, recorder = local["plant"], local["mocap"], local["recorder"]
     assert isinstance(plant, Plant) and isinstance(mocap, MotionCapture)
     assert isinstance(recorder, Recorder)
 
     book = SeqBook()
     clock = TickClock()
-    n = setup.model.n_thrusters
+    n = desc.model.n_thrusters
     descriptions = {
         name: describe_remote(session, name, namespace, rt.startup_timeout)
         for name in REMOTE_NODES
@@ -331,7 +321,7 @@ def run_simulator_lockstep(
     }
     warm_up(list(local.values()))
     ex = Executor()
-    for name in TRACKING_NODES:
+    for name in node_names(desc):
         if name in local:
             ex.add(_Publishing(local[name], writers, book) if local[name].outputs else local[name])
         elif name in remote:
@@ -364,7 +354,7 @@ def run_simulator_lockstep(
     try:
         ex.reset(0)
         send(0, {"/planner/trajectory": encode_message(traj_msg)})
-        until = setup.duration_ns + 1
+        until = desc.duration_ns + 1
         base = ex.base_period_ns
         wall0 = time.monotonic()
         last_report = wall0
@@ -415,7 +405,7 @@ def run_simulator_lockstep(
         "plan_time_s": plan_time,
         "plant_stats": vars(plant.stats),
         "mocap_dropped": mocap.dropped,
-        "events": run_events(plant, mocap, SimpleNamespace(events=observer_events)),
+        "events": run_events([*plant.events, *mocap.events, *observer_events]),
         "deadlines": deadlines,
         "topics": {name: (r or {}).get("topics", {}) for name, r in reports.items()},
     }
@@ -430,7 +420,7 @@ def run_simulator_lockstep(
 
 
 def run_simulator_wallclock(
-    setup: TrackingSetup,
+    desc: RunDescription,
     session: Any,
     *,
     namespace: str = "",
@@ -440,22 +430,19 @@ def run_simulator_wallclock(
 ) -> dict[str, Any]:
     """The plant and its sensors on the wall clock, against whatever publishes the commands
     (a digital twin of the platform for a stack under test)."""
-    from flatfloor.running.scenario import build_tracking_nodes
-    from flatfloor.sim.floor import load_floor
-
     traj = None
     if initial_state is None:
-        traj_msg, _ = fetch_trajectory(session, namespace, setup.cfg.sim.runtime.startup_timeout)
+        traj_msg, _ = fetch_trajectory(session, namespace, desc.cfg.sim.runtime.startup_timeout)
         traj = _start_state(None, traj_msg)
     else:
         traj = _start_state(initial_state, None)
-    local = build_tracking_nodes(
-        setup, trajectory=traj, floor=load_floor(setup.cfg.floor),
+    local = build_nodes(
+        desc, trajectory=traj, floor=load_floor(desc.cfg.floor),
         only=("mocap", "wheel_encoder", "plant"),
     )
     # the plant steps last, as in the lock-step order
     host = NodeHost(session, list(local.values()), namespace=namespace, lockstep=False,
-                    n_thrusters=setup.model.n_thrusters, stamp_offset_ns=stamp_offset_ns)
+                    n_thrusters=desc.model.n_thrusters, stamp_offset_ns=stamp_offset_ns)
     host.warm_up()
     try:
         try:

@@ -1,0 +1,118 @@
+"""One run description: everything a run is built from, made once from the config.
+
+:func:`describe` resolves the scenario in the registry, loads nothing heavy, checks every
+input once (the start on the floor, the rates, the roles' implementations) and returns a
+:class:`RunDescription` that whichever runtime executes: in one process, lock-step
+(:mod:`flatfloor.running.inproc`), or one process per node over Zenoh
+(:mod:`flatfloor.running.zenoh`, each process describing the run again from the same config).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flatfloor.config import Config
+from flatfloor.control.roles import RoleClasses, resolve_roles
+from flatfloor.errors import ConfigError
+from flatfloor.model.platform import Platform
+from flatfloor.runtime.node import period_from_rate, seconds_to_ns
+from flatfloor.scenarios import registry
+from flatfloor.scenarios.base import Mission, Scenario
+
+
+@dataclass(frozen=True)
+class RunDescription:
+    """What every node of a run is built from (the same in every runtime).
+
+    Attributes
+    ----------
+    scenario : the scenario (from :mod:`flatfloor.scenarios.registry`)
+    cfg : the run's configuration
+    mission : what the planner is asked for (None: a free-motion scenario)
+    duration_s : the run's length [s]
+    metrics_span_s : the span the tracking errors are taken over [s]
+    period_ns : the controller's period [ns] (observer, controller, modulator, recorder)
+    plant_period_ns : the plant's period [ns]: the finest of the controller's and the motion
+        capture's
+    model : the controller's platform model
+    roles : the implementation of each role (``controller.type`` …); None for free motion
+    """
+
+    scenario: Scenario
+    cfg: Config
+    mission: Mission | None
+    duration_s: float
+    metrics_span_s: float
+    period_ns: int
+    plant_period_ns: int
+    model: Platform
+    roles: RoleClasses | None
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
+    @property
+    def tracking(self) -> bool:
+        return self.mission is not None
+
+    @property
+    def duration_ns(self) -> int:
+        return seconds_to_ns(self.duration_s)
+
+    @property
+    def period_s(self) -> float:
+        return self.period_ns / 1e9
+
+    @property
+    def n_samples(self) -> int:
+        """Samples the recorder takes at most (one per controller period, both ends)."""
+        return self.duration_ns // self.period_ns + 1
+
+
+def check_start_on_floor(cfg: Config, model: Platform) -> None:
+    """A start outside the usable floor is a bad input."""
+    x0 = cfg.scenario.initial_state
+    half = np.array(cfg.floor.area) / 2 - model.radius
+    if abs(x0[0]) > half[0] or abs(x0[1]) > half[1]:
+        raise ConfigError(
+            f"scenario.initial_state: ({x0[0]}, {x0[1]}) puts the platform outside the "
+            f"{cfg.floor.area[0]} × {cfg.floor.area[1]} m floor"
+        )
+
+
+def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True
+             ) -> RunDescription:
+    """Describe a run of ``scenario`` with ``cfg``, checking every input once.
+
+    With ``check_roles`` the implementation of every role is resolved and checked now (a
+    one-line :class:`~flatfloor.errors.ConfigError` if one does not fit); otherwise each when
+    its node is built (a process of the Zenoh runtime imports only its own).
+
+    Raises
+    ------
+    ConfigError : an unknown scenario, a start off the floor, a role that does not fit, or a
+        free-motion scenario asked to run over Zenoh
+    """
+    sc = registry.get(scenario) if isinstance(scenario, str) else scenario
+    model = cfg.platform.to_platform()
+    check_start_on_floor(cfg, model)
+    mission = sc.mission(cfg)
+    if mission is None and cfg.sim.runtime.type == "zenoh":
+        raise ConfigError(
+            f"sim.runtime.type: {sc.name} has no control nodes; run it in one process")
+    period = period_from_rate(cfg.controller.rate)
+    return RunDescription(
+        scenario=sc,
+        cfg=cfg,
+        mission=mission,
+        duration_s=sc.duration(cfg),
+        metrics_span_s=sc.metrics_span(cfg),
+        period_ns=period,
+        plant_period_ns=math.gcd(period, period_from_rate(cfg.sensors.rate)),
+        model=model,
+        roles=resolve_roles(cfg, check=check_roles) if mission is not None else None,
+    )

@@ -1,0 +1,152 @@
+"""The nodes of a run, built from its :class:`~flatfloor.running.description.RunDescription`.
+
+:data:`NODES` is the one table of what a run is made of, in the order the nodes step within a
+tick (the paper's Figure 3: sensors → observer → controller → modulator, the recorder, then
+the plant). Every runtime builds its nodes here: the in-process one all of them, each process
+of the Zenoh runtime its own. A free-motion scenario has no tracker: its run is the sensors,
+the recorder and the plant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from flatfloor.analysis.recorder import ALL_PORTS, Recorder, RunStream
+from flatfloor.control.allocation import Allocator, allocator_for
+from flatfloor.control.nodes import ControllerNode, ModulatorNode, ObserverNode, PlannerNode
+from flatfloor.control.roles import RoleClasses
+from flatfloor.control.trajectory import Trajectory
+from flatfloor.running.description import RunDescription
+from flatfloor.runtime.node import Node
+from flatfloor.sim.floor import FloorMap
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
+
+
+@dataclass
+class BuildContext:
+    """What the node factories take: the description and what exists only at run time.
+
+    ``trajectory`` (the plan) is needed by the planner, the observer (its initial estimate)
+    and the plant (its start); ``floor`` by the plant; ``stream`` (where the recorder's
+    samples go; default: all kept in memory) by the recorder; ``rngs`` are the sensors'
+    generators, one per sensor, from the run's seed."""
+
+    desc: RunDescription
+    trajectory: Trajectory | None
+    floor: FloorMap | None
+    stream: RunStream | None
+    rngs: dict[str, np.random.Generator]
+
+    def start(self) -> np.ndarray:
+        """The state the run starts in, shape (7,): the plan's first state."""
+        if self.trajectory is None:
+            raise ValueError("the planner, the observer and the plant need the trajectory")
+        return self.trajectory.x[0].copy()
+
+    def roles(self) -> RoleClasses:
+        """The tracker's implementations (a tracking run has them)."""
+        assert self.desc.roles is not None, "a free-motion run has no tracker"
+        return self.desc.roles
+
+
+def _mocap(c: BuildContext) -> Node:
+    return MotionCapture(c.desc.cfg.sensors, c.rngs["mocap"])
+
+
+def _wheel_encoder(c: BuildContext) -> Node:
+    return WheelEncoderSensor(c.desc.cfg.sensors, c.rngs["wheel_encoder"])
+
+
+def _observer(c: BuildContext) -> Node:
+    d = c.desc
+    observer = c.roles().make_observer(d.model, d.period_s, d.cfg.sensors, d.cfg.observer)
+    return ObserverNode(observer, d.model, c.start(), d.period_ns)
+
+
+def _planner(c: BuildContext) -> Node:
+    if c.trajectory is None:
+        raise ValueError("the planner node needs the trajectory")
+    assert c.desc.mission is not None
+    return PlannerNode(c.trajectory, c.desc.period_ns, c.desc.mission.laps)
+
+
+def _controller(c: BuildContext) -> Node:
+    d, roles = c.desc, c.roles()
+    return ControllerNode(
+        lambda tr: roles.make_controller(tr, d.model, d.cfg.controller, d.period_s),
+        d.period_ns)
+
+
+def _allocation(allocator: Allocator) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda u: allocator.solve(u).u
+
+
+def _modulator(c: BuildContext) -> Node:
+    d = c.desc
+    return ModulatorNode(
+        c.roles().make_modulator(d.model.forces, d.period_s, d.cfg.modulator),
+        _allocation(allocator_for(d.model)), d.model, d.period_ns)
+
+
+def _recorder(c: BuildContext) -> Node:
+    d = c.desc
+    record = tuple(ALL_PORTS) if d.tracking else ("truth", "mocap", "encoder")
+    return Recorder(d.period_ns, d.n_samples, d.model.n_thrusters, record, stream=c.stream)
+
+
+def _plant(c: BuildContext) -> Node:
+    if c.floor is None:
+        raise ValueError("the plant needs the floor")
+    plant = Plant.from_config(c.desc.cfg, c.floor, c.desc.plant_period_ns)
+    if c.desc.tracking:
+        plant.x0 = c.start()
+    return plant
+
+
+NodeFactory = Callable[[BuildContext], Node]
+
+NODES: dict[str, tuple[NodeFactory, bool]] = {
+    "mocap": (_mocap, False),
+    "wheel_encoder": (_wheel_encoder, False),
+    "observer": (_observer, True),
+    "planner": (_planner, True),
+    "controller": (_controller, True),
+    "modulator": (_modulator, True),
+    "recorder": (_recorder, False),
+    "plant": (_plant, False),
+}
+"""Node name → (its factory, whether only a tracking run has it), in stepping order."""
+
+SIMULATOR_NODES = ("mocap", "wheel_encoder", "recorder", "plant")
+"""The nodes of the Zenoh runtime's simulator process (the truth and what observes it)."""
+
+
+def node_names(desc: RunDescription) -> tuple[str, ...]:
+    """The nodes of a run of ``desc``, in stepping order."""
+    return tuple(n for n, (_, tracker) in NODES.items() if desc.tracking or not tracker)
+
+
+def build_nodes(
+    desc: RunDescription,
+    *,
+    trajectory: Trajectory | None = None,
+    floor: FloorMap | None = None,
+    only: tuple[str, ...] | None = None,
+    stream: RunStream | None = None,
+) -> dict[str, Node]:
+    """Build the nodes of a run (all of them, or those named in ``only``), in stepping order
+    (see :class:`BuildContext` for what each needs)."""
+    names = node_names(desc)
+    if only is not None:
+        unknown = set(only) - set(names)
+        if unknown:
+            raise ValueError(f"no node named {sorted(unknown)[0]!r} in a {desc.name} run")
+        names = tuple(n for n in names if n in only)
+    mocap_rng, wheel_rng = sensor_rngs(desc.cfg.seed)
+    ctx = BuildContext(desc, trajectory, floor, stream,
+                       {"mocap": mocap_rng, "wheel_encoder": wheel_rng})
+    return {name: NODES[name][0](ctx) for name in names}

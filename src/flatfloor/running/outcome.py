@@ -1,0 +1,88 @@
+"""A finished run: what its nodes recorded, its metrics and its events."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from flatfloor.analysis.metrics import MetricsAccumulator
+from flatfloor.analysis.recorder import RunStream
+from flatfloor.analysis.result import SimResult
+from flatfloor.control.trajectory import Trajectory
+from flatfloor.running.description import RunDescription
+
+
+@dataclass
+class RunOutcome:
+    """A finished run: the recorded result (``result.meta`` holds the scenario, the seed, the
+    events, the trajectory) and the metrics (the keys of ``metrics.json``)."""
+
+    result: SimResult
+    metrics: dict[str, Any]
+
+
+def run_stream(desc: RunDescription, **kwargs: Any) -> RunStream:
+    """The :class:`~flatfloor.analysis.recorder.RunStream` of a run: its metrics' time span
+    and (free motion) its reference; ``kwargs`` as ``RunStream`` takes them (``keep``,
+    ``timeseries``, ``consumers``). By default every sample is kept in memory."""
+    return RunStream(desc.metrics_span_s, reference=desc.scenario.reference(desc.cfg),
+                     **kwargs)
+
+
+def run_events(events: Iterable[dict[str, object]], gap_s: float = 1.0
+               ) -> list[dict[str, object]]:
+    """The run's events (faults, saturation, …) in time order.
+
+    Repeats of one event from one source less than ``gap_s`` apart are merged into one entry
+    with ``count`` and ``until`` [s]."""
+    raw = sorted(events, key=lambda e: float(e["t"]))  # type: ignore[arg-type]
+    merged: list[dict[str, object]] = []
+    last: dict[tuple[object, object], dict[str, object]] = {}
+    for e in raw:
+        key = (e["source"], e["event"])
+        prev = last.get(key)
+        t = float(e["t"])  # type: ignore[arg-type]
+        if prev is not None and t - float(prev["until"]) <= gap_s:  # type: ignore[arg-type]
+            prev["count"] = int(prev["count"]) + 1  # type: ignore[call-overload]
+            prev["until"] = t
+            continue
+        entry = {**e, "count": 1, "until": t}
+        merged.append(entry)
+        last[key] = entry
+    return merged
+
+
+def run_outcome(
+    desc: RunDescription,
+    result: SimResult,
+    plant_stats: Any,
+    *,
+    wall_time_s: float,
+    plan_time_s: float,
+    trajectory: Trajectory | None,
+    accumulated: MetricsAccumulator | None = None,
+    **meta: Any,
+) -> RunOutcome:
+    """The outcome of a run (whole or cut short) from what its nodes recorded.
+
+    ``plant_stats`` has the actuators' totals (``impulse_Ns``, ``valve_open_s``,
+    ``wheel_saturated_s``); ``accumulated``: the metrics accumulated as the run went
+    (default: from ``result``, which must then hold every sample)."""
+    result.meta.update(scenario=desc.name, seed=desc.cfg.seed, **meta)
+    if accumulated is None:
+        accumulated = MetricsAccumulator(desc.metrics_span_s)
+        accumulated.add(result)
+    duration = (min(desc.metrics_span_s, accumulated.t_last)
+                if accumulated.n_samples else 0.0)
+    metrics = accumulated.metrics(
+        duration_s=duration,
+        valve_open_s=plant_stats.valve_open_s,
+        impulse_Ns=plant_stats.impulse_Ns,
+        wheel_saturated_s=plant_stats.wheel_saturated_s,
+        wall_time_s=wall_time_s,
+        plan_time_s=plan_time_s,
+    )
+    if trajectory is not None:
+        result.meta["trajectory"] = trajectory
+    return RunOutcome(result, metrics)
