@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flatfloor.cli import main
@@ -43,3 +44,25 @@ def test_a_misspelt_plugin_param_is_a_one_line_error(in_repo, tmp_path, capsys):
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1
     assert "PDController could not be built: position_frequncy: Extra inputs" in err
+
+
+def test_the_modulator_example_flies_the_line_and_honours_min_times(in_repo, tmp_path):
+    cfg = load_config(["examples/modulator.yaml"])
+    assert resolve_roles(cfg).modulator.__name__ == "RelayModulator"
+    out = tmp_path / "relay"
+    assert main(["run", "line", "--config", "examples/modulator.yaml", "--quiet",
+                 "--set", "scenario.line_duration=20", "--set", "scenario.hold=5",
+                 "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["e_xy_m"] < 0.1 and m["impulse_Ns"] > 0
+    valves = [c for c in read_timeseries(out / "timeseries.csv") if c[0] == "f" and
+              c[1:].isdigit()]
+    ts = read_timeseries(out / "timeseries.csv")
+    for c in valves:  # runs of open and closed samples at least min_on / min_off long
+        f = ts[c].astype(bool)
+        edges = np.flatnonzero(np.diff(f.astype(int))) + 1
+        runs = np.diff(np.concatenate([[0], edges, [len(f)]]))
+        states = f[np.concatenate([[0], edges])]
+        inner = slice(1, -1)  # the first and the last run may be cut by the run's ends
+        assert (runs[inner][states[inner]] >= 1).all()  # min_on 0.1 s = one 10 Hz period
+        assert (runs[inner][~states[inner]] >= 2).all()  # min_off 0.2 s = two periods
