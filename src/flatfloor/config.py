@@ -7,15 +7,31 @@ in ``_deg``. Unknown keys and wrong types are errors that name the key.
 ``plant`` has the keys of ``platform`` (plus model-error keys of its own) and defaults to it:
 the truth plant is the controller's platform unless something is overridden.
 
-Loading order: embedded defaults ← each ``--config`` file in turn ← each ``--set`` in turn.
+``controller``, ``modulator`` and ``observer`` name their implementation in ``type``, and their
+other keys are that implementation's (:data:`ROLE_TYPES`; a pydantic union discriminated on
+``type``): each built-in type has a model of its own (:class:`TVLQRConfig`,
+:class:`SigmaDeltaConfig`, :class:`PWPFConfig`, :class:`PWMConfig`, :class:`KalmanConfig`), the
+keys every type shares in a base (``controller.rate``, ``modulator.min_on`` / ``min_off``); a
+plug-in type (``package.module:Class`` or ``path/file.py:Class``) has those shared keys and a
+free ``params`` mapping that the plug-in validates. A key of another type is an error naming
+the type it belongs to, e.g. ``modulator.pwm_window: not a key of modulator type
+'sigma_delta' (it belongs to 'pwm')``. :class:`ControllerConfig`, :class:`ModulatorConfig` and
+:class:`ObserverConfig` are the models of the default types.
+
+Loading order: embedded defaults ← each ``--config`` file in turn ← each ``--set`` in turn. A
+layer that changes a role's ``type`` drops the keys of the previous type that the new one
+does not have (:func:`merge_layer`, :func:`apply_override`): ``--set modulator.type=pwpf``
+works over a file written for ``pwm``.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+import re
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar, get_args
 
 import numpy as np
 import yaml
@@ -23,7 +39,9 @@ from pydantic import (
     AfterValidator,
     BaseModel,
     ConfigDict,
+    Discriminator,
     Field,
+    Tag,
     ValidationError,
     field_validator,
     model_validator,
@@ -44,6 +62,12 @@ SECTIONS = (
     "scenario",
     "sim",
 )
+
+TVLQR_TYPE = "flatfloor.control.tvlqr:TVLQR"
+"""``controller.type`` of the built-in time-varying LQR (the default)."""
+
+KALMAN_TYPE = "flatfloor.control.observer:KalmanFilter"
+"""``observer.type`` of the built-in Kalman filter (the default)."""
 
 
 def _finite(v: float) -> float:
@@ -216,24 +240,36 @@ class SensorsConfig(Section):
     )
 
 
-class ControllerConfig(Section):
+class ControllerBase(Section):
+    """The keys of the ``controller:`` section whatever its ``type``."""
+
     type: str = Field(
-        "flatfloor.control.tvlqr:TVLQR",
-        description="implementation: 'package.module:Class' or 'path/file.py:Class'",
-    )
-    params: dict[str, Any] = Field(
-        default_factory=dict,
-        description="settings of a plug-in implementation (see flatfloor.control.roles); "
-        "the implementation validates them",
+        description=f"implementation: {TVLQR_TYPE!r} (the built-in time-varying LQR) or a "
+        "plug-in 'package.module:Class' / 'path/file.py:Class'"
     )
     rate: Positive = Field(10.0, description="controller rate [Hz]")
-    q: list[NonNegative] | None = Field(None, description="diagonal of Q; default Bryson")
-    r: list[NonNegative] | None = Field(None, description="diagonal of R; default Bryson")
-    qf: list[NonNegative] | None = Field(
-        None, description="diagonal of Q_f; default: the hold controller's cost-to-go"
+
+
+class TVLQRConfig(ControllerBase):
+    """``controller:`` of the built-in time-varying LQR (:mod:`flatfloor.control.tvlqr`),
+    the default. Where ``q`` / ``r`` are not given, Bryson's rule sets them:
+    Q_ii = 1 / max_error_i², R_jj = 1 / max_input_j² (see :mod:`flatfloor.control.tvlqr` for
+    why these values)."""
+
+    type: Literal["flatfloor.control.tvlqr:TVLQR"] = Field(
+        TVLQR_TYPE, description="the built-in time-varying LQR"
     )
-    # Bryson's rule (used where q / r are not given): Q_ii = 1 / max_error_i², R_jj = 1 /
-    # max_input_j². See flatfloor.control.tvlqr for why these values.
+    q: list[NonNegative] | None = Field(
+        None, description="diagonal of Q, 7 values [1/m², 1/m², 1/rad², 1/(m/s)², 1/(m/s)², "
+        "1/(rad/s)², 1/(rad/s)²]; default Bryson"
+    )
+    r: list[NonNegative] | None = Field(
+        None, description="diagonal of R, 1 + n values [1/(N m)², 1/N², …]; default Bryson"
+    )
+    qf: list[NonNegative] | None = Field(
+        None, description="diagonal of Q_f, 7 values (units of q); default: the hold "
+        "controller's cost-to-go"
+    )
     max_position_error: Positive = Field(
         0.02, description="Bryson: acceptable x, y error [m]"
     )
@@ -255,6 +291,26 @@ class ControllerConfig(Section):
     )
 
 
+class ControllerPluginConfig(ControllerBase):
+    """``controller:`` of a plug-in controller (:mod:`flatfloor.control.roles`)."""
+
+    type: str = Field(description="the plug-in: 'package.module:Class' or 'path/file.py:Class'")
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="the plug-in's own settings (units as it documents them); a free mapping "
+        "the plug-in validates itself",
+    )
+
+    @field_validator("type")
+    @classmethod
+    def _plugin(cls, v: str) -> str:
+        return _check_plugin_type("controller", v)
+
+
+ControllerConfig = TVLQRConfig
+"""The ``controller:`` section of the default type (the built-in time-varying LQR)."""
+
+
 class PlannerConfig(Section):
     knots: Annotated[int, Field(strict=True, ge=3)] = 41
     r: list[NonNegative] | None = Field(None, description="diagonal of R; default identity")
@@ -264,40 +320,90 @@ class PlannerConfig(Section):
     max_iterations: Annotated[int, Field(strict=True, ge=1)] = 500
 
 
-class ModulatorConfig(Section):
+class ModulatorBase(Section):
+    """The keys of the ``modulator:`` section whatever its ``type``: the valves' minimum on
+    and off times, which every modulator honours."""
+
     type: str = Field(
-        "sigma_delta",
-        description="sigma_delta | pwpf | pwm | 'package.module:Class' | 'path/file.py:Class'",
+        description="implementation: sigma_delta | pwpf | pwm (built-in) or a plug-in "
+        "'package.module:Class' / 'path/file.py:Class'"
     )
-    params: dict[str, Any] = Field(
-        default_factory=dict,
-        description="settings of a plug-in implementation (see flatfloor.control.roles); "
-        "the implementation validates them",
+    min_on: NonNegative = Field(0.1, description="valve minimum on time [s]")
+    min_off: NonNegative = Field(0.2, description="valve minimum off time [s]")
+
+
+class SigmaDeltaConfig(ModulatorBase):
+    """``modulator:`` of the built-in Σ∆ modulator (the default): no keys of its own."""
+
+    type: Literal["sigma_delta", "flatfloor.control.modulators:SigmaDelta"] = Field(
+        "sigma_delta", description="Σ∆ modulation of the accumulated impulse error"
     )
-    min_on: NonNegative = 0.1
-    min_off: NonNegative = 0.2
-    # PWPF (type "pwpf"): first-order filter K_m/(τ_m s + 1) on the normalised error
-    # (request/f̄ − valve), Schmitt trigger on at pwpf_on, off at pwpf_off
-    pwpf_gain: Positive = Field(16.0, description="PWPF filter gain K_m")
-    pwpf_time_constant: Positive = Field(1.0, description="PWPF filter time constant τ_m [s]")
-    pwpf_on: Positive = Field(0.5, description="PWPF Schmitt trigger on threshold")
-    pwpf_off: NonNegative = Field(0.1, description="PWPF Schmitt trigger off threshold")
-    # PWM (type "pwm"): duty cycle request/f̄ over a fixed window, on first then off
+
+
+class PWPFConfig(ModulatorBase):
+    """``modulator:`` of the built-in PWPF modulator: a first-order filter
+    K_m / (τ_m s + 1) on the normalised error (request / f̄ − valve), and a Schmitt trigger
+    on at ``pwpf_on``, off at ``pwpf_off``."""
+
+    type: Literal["pwpf", "flatfloor.control.modulators:PWPF"] = Field(
+        "pwpf", description="pulse-width pulse-frequency modulation"
+    )
+    pwpf_gain: Positive = Field(16.0, description="filter gain K_m [-]")
+    pwpf_time_constant: Positive = Field(1.0, description="filter time constant τ_m [s]")
+    pwpf_on: Positive = Field(
+        0.5, description="Schmitt trigger on threshold [-] (filter output, of request / f̄)"
+    )
+    pwpf_off: NonNegative = Field(
+        0.1, description="Schmitt trigger off threshold [-]; below pwpf_on"
+    )
+
+
+class PWMConfig(ModulatorBase):
+    """``modulator:`` of the built-in PWM modulator: the duty cycle request / f̄ over a
+    fixed window, on first then off."""
+
+    type: Literal["pwm", "flatfloor.control.modulators:PWM"] = Field(
+        "pwm", description="pulse-width modulation over a fixed window"
+    )
     pwm_window: Positive = Field(1.0, description="PWM window [s]")
 
 
-class ObserverConfig(Section):
-    """The state observer. The process-noise keys are one-sigma values of disturbances held
-    constant over each controller period (see :mod:`flatfloor.control.observer`)."""
+class ModulatorPluginConfig(ModulatorBase):
+    """``modulator:`` of a plug-in modulator (:mod:`flatfloor.control.roles`)."""
 
-    type: str = Field(
-        "flatfloor.control.observer:KalmanFilter",
-        description="implementation: 'package.module:Class' or 'path/file.py:Class'",
-    )
+    type: str = Field(description="the plug-in: 'package.module:Class' or 'path/file.py:Class'")
     params: dict[str, Any] = Field(
         default_factory=dict,
-        description="settings of a plug-in implementation (see flatfloor.control.roles); "
-        "the implementation validates them",
+        description="the plug-in's own settings (units as it documents them); a free mapping "
+        "the plug-in validates itself",
+    )
+
+    @field_validator("type")
+    @classmethod
+    def _plugin(cls, v: str) -> str:
+        return _check_plugin_type("modulator", v)
+
+
+ModulatorConfig = SigmaDeltaConfig
+"""The ``modulator:`` section of the default type (the built-in Σ∆ modulator)."""
+
+
+class ObserverBase(Section):
+    """The keys of the ``observer:`` section whatever its ``type``."""
+
+    type: str = Field(
+        description=f"implementation: {KALMAN_TYPE!r} (the built-in Kalman filter) or a "
+        "plug-in 'package.module:Class' / 'path/file.py:Class'"
+    )
+
+
+class KalmanConfig(ObserverBase):
+    """``observer:`` of the built-in Kalman filter (:mod:`flatfloor.control.observer`), the
+    default. The process-noise keys are one-sigma values of disturbances held constant over
+    each controller period."""
+
+    type: Literal["flatfloor.control.observer:KalmanFilter"] = Field(
+        KALMAN_TYPE, description="the built-in Kalman filter"
     )
     accel_noise: NonNegative = Field(
         0.01, description="unmodelled world-frame acceleration, e.g. floor slope [m/s^2]"
@@ -306,19 +412,21 @@ class ObserverConfig(Section):
         0.001, description="unmodelled angular acceleration of the body [rad/s^2]"
     )
     thruster_force_error: NonNegative = Field(
-        0.05, description="force error of an open thruster, relative to its commanded force"
+        0.05, description="force error of an open thruster, relative to its commanded force "
+        "[-]"
     )
     wheel_torque_noise: NonNegative = Field(
         0.005, description="wheel torque error: friction, motor constant [N m]"
     )
     gate_probability: Annotated[float, Field(strict=True, gt=0, lt=1)] = Field(
-        1e-6, description="chance that the chi-square gate rejects a good measurement"
+        1e-6, description="chance that the chi-square gate rejects a good measurement [-]"
     )
     soft_gate: Annotated[float, Field(strict=True, ge=1)] = Field(
         10.0,
         description="a measurement beyond the gate but within soft_gate × the gate is fused "
         "with the prediction's covariance inflated to match it (model mismatch, e.g. a failed "
-        "thruster); beyond, it is rejected (outlier). 1: reject everything beyond the gate",
+        "thruster); beyond, it is rejected (outlier). 1: reject everything beyond the gate "
+        "[-]",
     )
     history: Positive = Field(
         1.0, description="oldest measurement age (latency) that can still be fused [s]"
@@ -326,8 +434,204 @@ class ObserverConfig(Section):
     max_rejections: Annotated[int, Field(strict=True, ge=0)] = Field(
         10,
         description="re-initialise from the measurements after this many consecutive "
-        "finite ones are gated out (0: never)",
+        "finite ones are gated out (0: never) [measurements]",
     )
+
+
+class ObserverPluginConfig(ObserverBase):
+    """``observer:`` of a plug-in observer (:mod:`flatfloor.control.roles`)."""
+
+    type: str = Field(description="the plug-in: 'package.module:Class' or 'path/file.py:Class'")
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="the plug-in's own settings (units as it documents them); a free mapping "
+        "the plug-in validates itself",
+    )
+
+    @field_validator("type")
+    @classmethod
+    def _plugin(cls, v: str) -> str:
+        return _check_plugin_type("observer", v)
+
+
+ObserverConfig = KalmanConfig
+"""The ``observer:`` section of the default type (the built-in Kalman filter)."""
+
+
+# ----------------------------------------------------------------------------- role types
+
+PLUGIN_TAG = "plug-in"
+"""The tag of a plug-in's section among a role's models (built-ins are tagged by name)."""
+
+_PLUGIN_SPEC = re.compile(r"^[^:]+:[A-Za-z_][A-Za-z0-9_]*$")
+"""``module:Class`` or ``path/file.py:Class`` (as :func:`flatfloor.control.roles.resolve`
+reads it)."""
+
+_PLUGIN_FORMS = "'package.module:Class' / 'path/file.py:Class'"
+
+
+@dataclass(frozen=True)
+class RoleTypes:
+    """The implementations the section of a replaceable role can name in its ``type``.
+
+    Attributes
+    ----------
+    section : the role and its config section ("controller", "modulator", "observer")
+    builtin : the model of each built-in implementation, the default first; the values its
+        ``type`` may take are the model's names (the first is the one messages use; another,
+        e.g. a built-in modulator's class path, names the same implementation)
+    plugin : the model of a plug-in's section (``type: module:Class``, free ``params``)
+    """
+
+    section: str
+    builtin: tuple[type[Section], ...]
+    plugin: type[Section]
+
+    @staticmethod
+    def names_of(model: type[Section]) -> tuple[str, ...]:
+        """The ``type`` values of a built-in model (its ``Literal``)."""
+        return tuple(get_args(model.model_fields["type"].annotation))
+
+    @property
+    def default(self) -> str:
+        """The type of a section that names none."""
+        return self.names_of(self.builtin[0])[0]
+
+    @property
+    def names(self) -> list[str]:
+        """Each built-in implementation by the name messages use."""
+        return [self.names_of(m)[0] for m in self.builtin]
+
+    @property
+    def models(self) -> dict[str, type[Section]]:
+        """Each model by its tag: a built-in's name, or :data:`PLUGIN_TAG`."""
+        return {**{self.names_of(m)[0]: m for m in self.builtin}, PLUGIN_TAG: self.plugin}
+
+    def tag(self, type_name: object) -> str:
+        """The tag of the model that validates a section of ``type: type_name``: the
+        built-in's, else the plug-in's (whose ``type`` validator rejects what is not a
+        ``module:Class``)."""
+        for m in self.builtin:
+            if type_name in self.names_of(m):
+                return self.names_of(m)[0]
+        return PLUGIN_TAG
+
+    def keys(self) -> list[str]:
+        """Every key of the section, whatever its type (in the order of the models)."""
+        return list(dict.fromkeys(k for m in self.models.values() for k in m.model_fields))
+
+    def owners(self, key: str) -> list[str]:
+        """The tags of the types that have ``key``."""
+        return [t for t, m in self.models.items() if key in m.model_fields]
+
+    def validate(self, data: dict[str, Any]) -> Section:
+        """A mapping of this section's keys as the model of the type it names (default
+        :attr:`default`).
+
+        Raises
+        ------
+        pydantic.ValidationError : a key or value that the type's model rejects.
+        """
+        return self.models[self.tag(data.get("type", self.default))].model_validate(data)
+
+
+ROLE_TYPES: dict[str, RoleTypes] = {
+    "controller": RoleTypes("controller", (TVLQRConfig,), ControllerPluginConfig),
+    "modulator": RoleTypes(
+        "modulator", (SigmaDeltaConfig, PWPFConfig, PWMConfig), ModulatorPluginConfig
+    ),
+    "observer": RoleTypes("observer", (KalmanConfig,), ObserverPluginConfig),
+}
+"""The sections whose keys depend on their ``type``."""
+
+
+def _check_plugin_type(section: str, v: str) -> str:
+    role = ROLE_TYPES[section]
+    if role.tag(v) != PLUGIN_TAG:
+        raise ValueError(f"{v!r} is a built-in type, with keys of its own (no params)")
+    if _PLUGIN_SPEC.match(v.strip()):
+        return v
+    names = [repr(n) for n in role.names]
+    choices = f"one of {', '.join(names)}," if len(names) > 1 else names[0]
+    builtin = {n.lower(): n for m in role.builtin for n in role.names_of(m)}
+    close = difflib.get_close_matches(v.strip().lower(), list(builtin), n=1, cutoff=0.6)
+    hint = f" (did you mean {builtin[close[0]]!r}?)" if close else ""
+    raise ValueError(f"must be {choices} or a plug-in {_PLUGIN_FORMS}{hint}")
+
+
+def _section_tag(section: str) -> Any:
+    def tag(value: Any) -> str | None:
+        role = ROLE_TYPES[section]
+        if isinstance(value, dict):
+            return role.tag(value.get("type", role.default))
+        if isinstance(value, Section):
+            return role.tag(getattr(value, "type", None))
+        return None  # not a mapping: the union's own error
+
+    return Discriminator(
+        tag, custom_error_type="section_type", custom_error_message="must be a mapping of keys"
+    )
+
+
+ControllerSection = Annotated[
+    Annotated[TVLQRConfig, Tag(TVLQR_TYPE)]
+    | Annotated[ControllerPluginConfig, Tag(PLUGIN_TAG)],
+    _section_tag("controller"),
+]
+"""The ``controller:`` section: the model of its ``type``."""
+
+ModulatorSection = Annotated[
+    Annotated[SigmaDeltaConfig, Tag("sigma_delta")]
+    | Annotated[PWPFConfig, Tag("pwpf")]
+    | Annotated[PWMConfig, Tag("pwm")]
+    | Annotated[ModulatorPluginConfig, Tag(PLUGIN_TAG)],
+    _section_tag("modulator"),
+]
+"""The ``modulator:`` section: the model of its ``type``."""
+
+ObserverSection = Annotated[
+    Annotated[KalmanConfig, Tag(KALMAN_TYPE)] | Annotated[ObserverPluginConfig, Tag(PLUGIN_TAG)],
+    _section_tag("observer"),
+]
+"""The ``observer:`` section: the model of its ``type``."""
+
+_S = TypeVar("_S", bound=Section)
+
+
+def builtin_settings(model: type[_S], cfg: Section | None) -> _S:
+    """The settings a built-in implementation reads, from the section it is built with.
+
+    ``cfg`` itself when it is a ``model``; the defaults when None; for a plug-in's section
+    (a class of one's own derived from a built-in one, named by ``module:Class``) the
+    section's shared keys and its ``params`` validated as ``model``.
+
+    Raises
+    ------
+    TypeError : ``cfg`` is the section of another built-in implementation.
+    pydantic.ValidationError : ``params`` that are not keys of ``model`` (a ValueError).
+    """
+    if cfg is None:
+        return model()
+    if isinstance(cfg, model):
+        return cfg
+    params = getattr(cfg, "params", None)
+    if not isinstance(params, dict):
+        raise TypeError(f"expected the settings {model.__name__}, got {type(cfg).__name__}")
+    shared = {
+        k: getattr(cfg, k)
+        for k in type(cfg).model_fields
+        if k in model.model_fields and k != "type"
+    }
+    return model.model_validate({**shared, **params})
+
+
+def section_keys(section: str) -> list[str]:
+    """Every key a config section can have (of a role's section: whatever its type)."""
+    if section in ROLE_TYPES:
+        return ROLE_TYPES[section].keys()
+    model = Config.model_fields[section].annotation
+    assert isinstance(model, type) and issubclass(model, BaseModel)
+    return list(model.model_fields)
 
 
 class ScenarioConfig(Section):
@@ -400,10 +704,10 @@ class Config(Section):
     plant: PlantConfig = PlantConfig()
     floor: FloorConfig = FloorConfig()
     sensors: SensorsConfig = SensorsConfig()
-    controller: ControllerConfig = ControllerConfig()
+    controller: ControllerSection = TVLQRConfig()
     planner: PlannerConfig = PlannerConfig()
-    modulator: ModulatorConfig = ModulatorConfig()
-    observer: ObserverConfig = ObserverConfig()
+    modulator: ModulatorSection = SigmaDeltaConfig()
+    observer: ObserverSection = KalmanConfig()
     scenario: ScenarioConfig = ScenarioConfig()
     sim: SimConfig = SimConfig()
 
@@ -453,7 +757,42 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), parsed
 
 
-def _apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
+def _retype(raw: dict[str, Any], section: str, type_name: Any) -> None:
+    """Before ``raw[section]`` (a role's section) takes ``type: type_name``: drop the keys of
+    its current type that the new type does not have (the settings of the implementation it
+    replaces; a key that is neither type's is kept, to be reported)."""
+    role = ROLE_TYPES[section]
+    current = raw.get(section)
+    if not isinstance(current, dict):
+        return
+    old = role.models[role.tag(current.get("type", role.default))]
+    new = role.models[role.tag(type_name)]
+    if old is not new:
+        raw[section] = {
+            k: v for k, v in current.items()
+            if k not in old.model_fields or k in new.model_fields
+        }
+
+
+def merge_layer(raw: dict[str, Any], layer: dict[str, Any]) -> dict[str, Any]:
+    """A config layer (a file's mapping) over the merged ``raw``, section by section and key
+    by key. A layer that changes the ``type`` of a role's section first drops the keys of the
+    previous type that the new one does not have, so that a later layer can change the
+    implementation (``modulator: {type: pwpf}`` over a file written for ``pwm``)."""
+    out = dict(raw)
+    for section in ROLE_TYPES:
+        new = layer.get(section)
+        if isinstance(new, dict) and "type" in new:
+            _retype(out, section, new["type"])
+    return _merge(out, layer)
+
+
+def apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
+    """Set the key ``path`` of ``raw`` to ``value`` (a ``--set``), creating sections on the
+    way. Setting a role's ``type`` drops the keys of the previous type that the new one does
+    not have, as :func:`merge_layer` does."""
+    if len(path) == 2 and path[0] in ROLE_TYPES and path[1] == "type":
+        _retype(raw, path[0], value)
     node = raw
     for part in path[:-1]:
         child = node.get(part)
@@ -471,10 +810,26 @@ def _suggest(name: str, choices: list[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _model_for(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+def _split_tag(loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], str | None]:
+    """An error's location without the tag pydantic puts after a role's section (the
+    model of its type), and that tag (None outside a role's section)."""
+    if len(loc) >= 2 and loc[0] in ROLE_TYPES and loc[1] in ROLE_TYPES[loc[0]].models:
+        return (loc[0], *loc[2:]), loc[1]
+    return loc, None
+
+
+def _model_for(loc: tuple[Any, ...], tag: str | None = None) -> type[BaseModel] | None:
+    """The model holding the last key of ``loc`` (a location without tags; ``tag``: the
+    model of a role's section, default its default type's)."""
     model: Any = Config
-    for part in loc[:-1]:
+    for i, part in enumerate(loc[:-1]):
         if isinstance(part, int):
+            continue
+        if i == 0 and part in ROLE_TYPES:
+            role = ROLE_TYPES[part]
+            model = role.models.get(tag if tag is not None else role.default)
+            if model is None:
+                return None
             continue
         field = getattr(model, "model_fields", {}).get(part)
         if field is None:
@@ -495,12 +850,43 @@ def _model_for(loc: tuple[Any, ...]) -> type[BaseModel] | None:
     return model if isinstance(model, type) else None
 
 
-def _format_error(err: ValidationError, source: str) -> str:
+def _quoted(names: list[str]) -> str:
+    shown = [f"plug-in types {_PLUGIN_FORMS}" if n == PLUGIN_TAG else repr(n) for n in names]
+    return " and ".join(shown) if len(shown) < 3 else ", ".join(shown[:-1]) + " and " + shown[-1]
+
+
+def _role_key_error(section: str, tag: str, key: str, raw: dict[str, Any] | None) -> str:
+    """The message for a key that the model of a role's type does not have: whose key it
+    is, or the closest key (of this type, else of another)."""
+    role = ROLE_TYPES[section]
+    given = ((raw or {}).get(section) or {}).get("type", role.default)
+    type_name = given if isinstance(given, str) else tag
+    owners = role.owners(key)
+    if owners:
+        return (
+            f"{section}.{key}: not a key of {section} type {type_name!r} "
+            f"(it belongs to {_quoted(owners)})"
+        )
+    hint = _suggest(key, list(role.models[tag].model_fields))
+    if not hint:
+        close = difflib.get_close_matches(key, role.keys(), n=1, cutoff=0.6)
+        if close:
+            hint = f" (did you mean {close[0]!r}? it belongs to {_quoted(role.owners(close[0]))})"
+        elif tag == PLUGIN_TAG:
+            hint = f" (a plug-in's own settings go under {section}.params)"
+    return f"unknown key {section}.{key}{hint}"
+
+
+def _format_error(err: ValidationError, source: str, raw: dict[str, Any] | None = None) -> str:
+    """The first error of a validation, as one line naming the key (``raw``: the mapping
+    validated, for the ``type`` a role's section names)."""
     e = err.errors()[0]
-    loc = tuple(e["loc"])
+    loc, tag = _split_tag(tuple(e["loc"]))
     key = ".".join(str(p) for p in loc) or "(top level)"
     if e["type"] == "extra_forbidden":
-        model = _model_for(loc)
+        if tag is not None and len(loc) == 2:
+            return f"{source}: {_role_key_error(str(loc[0]), tag, str(loc[1]), raw)}"
+        model = _model_for(loc, tag)
         hint = _suggest(str(loc[-1]), list(model.model_fields)) if model else ""
         return f"{source}: unknown key {key}{hint}"
     msg = e["msg"]
@@ -529,7 +915,7 @@ def build_config(raw: dict[str, Any], source: str = "config") -> Config:
     try:
         cfg = Config.model_validate(raw)
     except ValidationError as err:
-        raise ConfigError(_format_error(err, source)) from None
+        raise ConfigError(_format_error(err, source, raw)) from None
     _check_consistency(cfg, source)
     return cfg
 
@@ -602,13 +988,13 @@ def load_config(
     source = "config"
     for f in files or []:
         path = Path(f)
-        raw = _merge(raw, _read_yaml(path))
+        raw = merge_layer(raw, _read_yaml(path))
         source = str(path)
     for text in overrides or []:
         keys, value = parse_override(text)
-        _apply_override(raw, keys, value)
-        if overrides:
-            source = "--set" if not files else f"{source} / --set"
+        apply_override(raw, keys, value)
+    if overrides:
+        source = "--set" if not files else f"{source} / --set"
     return build_config(raw, source)
 
 

@@ -7,14 +7,35 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flatfloor.config import ModulatorConfig
-from flatfloor.control.modulators import PWM, PWPF, Modulator, SigmaDelta, make_modulator
+from flatfloor.config import (
+    ROLE_TYPES,
+    ModulatorPluginConfig,
+    PWMConfig,
+    PWPFConfig,
+    SigmaDeltaConfig,
+    load_config,
+)
+from flatfloor.control.modulators import (
+    MODULATORS,
+    PWM,
+    PWPF,
+    Modulator,
+    SigmaDelta,
+    builtin_modulator,
+    make_modulator,
+)
+from flatfloor.control.roles import resolve, resolve_roles
 from flatfloor.errors import ConfigError
 
 H = 0.1
 FBAR = np.array([10.0, 10.0, 8.0])
 PULSE = FBAR * H
 TYPES = ["sigma_delta", "pwpf", "pwm"]
+
+
+def section(**keys):
+    """The ``modulator:`` section of these keys, as the model of the type they name."""
+    return ROLE_TYPES["modulator"].validate(keys)
 
 
 def run(mod, requests):
@@ -55,7 +76,7 @@ def assert_min_on_off(cmds, min_on, min_off):
     ids=["constant", "sinusoid"],
 )
 def test_sigma_delta_delivered_impulse_tracks_requested(request_of):
-    mod = SigmaDelta(FBAR, H, ModulatorConfig(min_on=H, min_off=0.0))
+    mod = SigmaDelta(FBAR, H, SigmaDeltaConfig(min_on=H, min_off=0.0))
     requested = np.zeros(3)
     delivered = np.zeros(3)
     for k in range(3000):
@@ -70,7 +91,7 @@ def test_sigma_delta_delivered_impulse_tracks_requested(request_of):
 
 
 def test_sigma_delta_with_default_valve_limits_still_tracks_on_average():
-    mod = SigmaDelta(FBAR, H, ModulatorConfig())
+    mod = SigmaDelta(FBAR, H, SigmaDeltaConfig())
     f = np.array([1.3, 5.0, 7.5])
     cmds = run(mod, np.tile(f, (4000, 1)))
     duty = cmds.mean(axis=0)
@@ -95,7 +116,7 @@ def test_minimum_on_and_off_times_are_respected(kind, min_on, min_off, seed, sty
         req = rng.uniform(0.0, 10.0, (k, 3)) * (rng.random((k, 3)) < 0.2)
     else:
         req = np.repeat(rng.uniform(-1.0, 11.0, (k // 10, 3)), 10, axis=0)
-    mod = make_modulator(ModulatorConfig(type=kind, min_on=min_on, min_off=min_off), FBAR, H)
+    mod = make_modulator(section(type=kind, min_on=min_on, min_off=min_off), FBAR, H)
     cmds = run(mod, req)
     assert cmds.dtype == bool and cmds.shape == (k, 3)
     assert_min_on_off(cmds, min_on, min_off)
@@ -103,7 +124,7 @@ def test_minimum_on_and_off_times_are_respected(kind, min_on, min_off, seed, sty
 
 @pytest.mark.parametrize("kind", TYPES)
 def test_requests_above_thrust_saturate_at_always_on(kind):
-    mod = make_modulator(ModulatorConfig(type=kind), FBAR, H)
+    mod = make_modulator(section(type=kind), FBAR, H)
     cmds = run(mod, np.tile(FBAR * 1.5, (200, 1)))
     assert cmds.all()
     cmds = run(mod, np.tile(FBAR, (200, 1)))
@@ -112,20 +133,20 @@ def test_requests_above_thrust_saturate_at_always_on(kind):
 
 @pytest.mark.parametrize("kind", TYPES)
 def test_zero_or_negative_request_never_fires(kind):
-    mod = make_modulator(ModulatorConfig(type=kind), FBAR, H)
+    mod = make_modulator(section(type=kind), FBAR, H)
     assert not run(mod, np.zeros((500, 3))).any()
     assert not run(mod, np.full((500, 3), -4.0)).any()
 
 
 @pytest.mark.parametrize("kind", TYPES)
 def test_reset_gives_the_same_commands_again(kind):
-    mod = make_modulator(ModulatorConfig(type=kind), FBAR, H)
+    mod = make_modulator(section(type=kind), FBAR, H)
     req = np.random.default_rng(1).uniform(0.0, 10.0, (200, 3))
     np.testing.assert_array_equal(run(mod, req), run(mod, req))
 
 
 def test_pwm_duty_cycle_over_its_window():
-    mod = PWM(FBAR, H, ModulatorConfig(type="pwm", pwm_window=1.0, min_on=0.1, min_off=0.2))
+    mod = PWM(FBAR, H, PWMConfig(pwm_window=1.0, min_on=0.1, min_off=0.2))
     cmds = run(mod, np.tile([3.0, 6.0, 4.0], (100, 1)))
     np.testing.assert_allclose(cmds.mean(axis=0), [0.3, 0.6, 0.5])
     # on first, then off, in every window
@@ -138,7 +159,7 @@ def test_pwm_duty_cycle_over_its_window():
 
 def test_pwm_is_naturally_sampled():
     """A request that rises within a window widens that window's pulse at once."""
-    mod = PWM(FBAR[:1], H, ModulatorConfig(type="pwm", pwm_window=1.0, min_on=0.1, min_off=0.2))
+    mod = PWM(FBAR[:1], H, PWMConfig(pwm_window=1.0, min_on=0.1, min_off=0.2))
     req = np.zeros((10, 1))
     req[3:] = 6.0  # 60 % from the fourth period of the first window
     np.testing.assert_array_equal(run(mod, req)[:, 0], [0, 0, 0, 1, 1, 1, 0, 0, 0, 0])
@@ -147,7 +168,7 @@ def test_pwm_is_naturally_sampled():
 def test_pwpf_duty_grows_with_the_request_and_has_a_small_dead_zone():
     duties = []
     for d in (0.02, 0.1, 0.3, 0.6, 0.9):
-        mod = PWPF(np.array([10.0]), H, ModulatorConfig(type="pwpf"))
+        mod = PWPF(np.array([10.0]), H, PWPFConfig())
         duties.append(run(mod, np.full((2000, 1), 10.0 * d)).mean())
     assert duties[0] == 0.0
     assert all(b > a for a, b in zip(duties, duties[1:], strict=False))
@@ -157,21 +178,79 @@ def test_pwpf_duty_grows_with_the_request_and_has_a_small_dead_zone():
 
 def test_pwpf_thresholds_are_checked():
     with pytest.raises(ConfigError, match="pwpf_off"):
-        PWPF(FBAR, H, ModulatorConfig(pwpf_on=0.2, pwpf_off=0.3))
+        PWPF(FBAR, H, PWPFConfig(pwpf_on=0.2, pwpf_off=0.3))
 
 
 def test_factory_names_the_key_and_takes_a_class_path():
-    assert isinstance(make_modulator(ModulatorConfig(), FBAR, H), SigmaDelta)
-    assert isinstance(make_modulator(ModulatorConfig(type="pwpf"), FBAR, H), PWPF)
-    assert isinstance(make_modulator(ModulatorConfig(type="pwm"), FBAR, H), PWM)
-    custom = make_modulator(
-        ModulatorConfig(type="flatfloor.control.modulators:SigmaDelta"), FBAR, H
-    )
-    assert isinstance(custom, SigmaDelta)
-    with pytest.raises(ConfigError, match="modulator.type"):
-        make_modulator(ModulatorConfig(type="sigma-delta"), FBAR, H)
-    with pytest.raises(ConfigError, match="modulator.type"):
-        make_modulator(ModulatorConfig(type="numpy:ndarray"), FBAR, H)
+    assert isinstance(make_modulator(SigmaDeltaConfig(), FBAR, H), SigmaDelta)
+    assert isinstance(make_modulator(PWPFConfig(), FBAR, H), PWPF)
+    assert isinstance(make_modulator(PWMConfig(), FBAR, H), PWM)
+    for path, cls in [("flatfloor.control.modulators:SigmaDelta", SigmaDelta),
+                      ("flatfloor.control.modulators:PWPF", PWPF),
+                      ("flatfloor.control.modulators:PWM", PWM)]:
+        assert type(make_modulator(section(type=path), FBAR, H)) is cls
+    with pytest.raises(ConfigError, match="modulator.type: unknown modulator 'numpy:ndarray'"):
+        make_modulator(ModulatorPluginConfig(type="numpy:ndarray"), FBAR, H)
+    with pytest.raises(ConfigError, match="modulator.type: must be one of 'sigma_delta', "
+                       "'pwpf', 'pwm', or a plug-in .*did you mean 'sigma_delta'"):
+        load_config(overrides=["modulator.type=sigma-delta"])
+
+
+def test_the_built_in_names_are_the_config_types_of_the_built_in_modulators():
+    role = ROLE_TYPES["modulator"]
+    assert list(MODULATORS) == role.names
+    assert role.default == "sigma_delta"
+    models = {SigmaDelta: SigmaDeltaConfig, PWPF: PWPFConfig, PWM: PWMConfig}
+    for model in role.builtin:
+        for name in role.names_of(model):  # the short name and the class path
+            cls = builtin_modulator(name)
+            assert cls is resolve("modulator", name)
+            assert models[cls] is model and cls.settings is model
+            assert isinstance(role.validate({"type": name}), model)
+
+
+def test_each_modulator_type_keeps_its_defaults():
+    shared = {"min_on": 0.1, "min_off": 0.2}
+    assert SigmaDeltaConfig().model_dump() == {"type": "sigma_delta", **shared}
+    assert PWPFConfig().model_dump() == {
+        "type": "pwpf", **shared, "pwpf_gain": 16.0, "pwpf_time_constant": 1.0,
+        "pwpf_on": 0.5, "pwpf_off": 0.1,
+    }
+    assert PWMConfig().model_dump() == {"type": "pwm", **shared, "pwm_window": 1.0}
+    assert ModulatorPluginConfig(type="m:M").model_dump() == {"type": "m:M", **shared,
+                                                              "params": {}}
+    assert load_config().modulator == SigmaDeltaConfig()
+
+
+def test_set_type_selects_the_modulator_and_its_own_keys():
+    cfg = load_config(overrides=["modulator.type=pwpf", "modulator.pwpf_gain=8",
+                                 "modulator.min_off=0.3"])
+    assert isinstance(cfg.modulator, PWPFConfig)
+    mod = resolve_roles(cfg).make_modulator(FBAR, H, cfg.modulator)
+    assert isinstance(mod, PWPF)
+    assert (mod.gain, mod.min_on, mod.min_off) == (8.0, 0.1, 0.3)
+    cfg = load_config(overrides=["modulator.type=pwm", "modulator.pwm_window=2"])
+    mod = resolve_roles(cfg).make_modulator(FBAR, H, cfg.modulator)
+    assert isinstance(mod, PWM) and mod.window_periods == 20
+    with pytest.raises(ConfigError, match="modulator.pwm_window: not a key of modulator type "
+                       "'pwpf' \\(it belongs to 'pwm'\\)"):
+        load_config(overrides=["modulator.type=pwpf", "modulator.pwm_window=2"])
+
+
+class GentlePWPF(PWPF):
+    """A class of one's own derived from a built-in modulator."""
+
+
+def test_a_plug_in_derived_from_a_built_in_takes_its_keys_from_params():
+    cfg = ModulatorPluginConfig(type="mine:GentlePWPF", min_on=0.3, params={"pwpf_gain": 4.0})
+    mod = GentlePWPF(FBAR, H, cfg)
+    assert (mod.gain, mod.min_on, mod.u_on) == (4.0, 0.3, 0.5)
+    assert mod.cfg == PWPFConfig(min_on=0.3, pwpf_gain=4.0)
+    with pytest.raises(ValueError, match="pwpf_gian"):
+        GentlePWPF(FBAR, H, ModulatorPluginConfig(type="mine:GentlePWPF",
+                                                  params={"pwpf_gian": 4.0}))
+    with pytest.raises(TypeError, match="PWPFConfig"):
+        PWPF(FBAR, H, PWMConfig())
 
 
 def test_step_checks_its_input():

@@ -1,6 +1,7 @@
 """Replaceable modules: resolving ``module:Class`` names for each role, and the one-line
 errors for names and classes that do not fit."""
 
+import json
 import textwrap
 
 import numpy as np
@@ -163,3 +164,105 @@ def test_a_plugin_returning_the_wrong_shape_ends_the_run_with_a_one_line_error(
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1
     assert "controller.type: Short.step returned shape (3,), expected (9,)" in err
+
+
+@pytest.fixture
+def derived_file(tmp_path, monkeypatch):
+    """Plug-ins derived from the built-in controller and observer."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "derived.py").write_text(textwrap.dedent("""
+        from flatfloor.control.observer import KalmanFilter
+        from flatfloor.control.tvlqr import TVLQR, tvlqr
+
+        class SeenConfig:
+            '''Records the section it is built from.'''
+            seen = []
+            def __init__(self, trajectory, platform, cfg, period_s):
+                SeenConfig.seen.append(cfg)
+                self.nu = platform.nu
+            def step(self, t, x_hat):
+                import numpy as np
+                return np.zeros(self.nu)
+
+        class MyTVLQR(TVLQR):
+            @classmethod
+            def from_config(cls, trajectory, platform, cfg, period_s):
+                return tvlqr(trajectory, platform, cfg, period_s)
+
+        class MyKalman(KalmanFilter):
+            pass
+    """))
+    return tmp_path
+
+
+def _trajectory(model):
+    from flatfloor.control.trajectory import Trajectory
+
+    x = circle_states((0.5, 2.0), 0.5, 4, 20.0)[:2]
+    return Trajectory.from_knots(np.array([0.0, 5.0]), x, np.zeros((2, model.nu)), model)
+
+
+def test_a_plugin_gets_its_params_and_the_shared_keys(derived_file):
+    seen_config = resolve("controller", "derived:SeenConfig")
+    params = {"gain": 2.0, "axes": ["x", "y"], "nested": {"a": None}}
+    cfg = load_config(overrides=["controller.type=derived:SeenConfig", "controller.rate=20",
+                                 "controller.params=" + json.dumps(params)])
+    model = cfg.platform.to_platform()
+    resolve_roles(cfg).make_controller(_trajectory(model), model, cfg.controller, 0.05)
+    seen = seen_config.seen[-1]
+    assert (seen.type, seen.rate, seen.params) == ("derived:SeenConfig", 20.0, params)
+    assert not hasattr(seen, "q")  # the built-in controller's keys are not a plug-in's
+
+
+def test_a_plugin_given_a_built_in_key_is_a_config_error_naming_the_type():
+    with pytest.raises(ConfigError) as e:
+        load_config(overrides=["controller.type=derived:SeenConfig", "controller.q=[1]"])
+    assert str(e.value) == ("--set: controller.q: not a key of controller type "
+                            "'derived:SeenConfig' (it belongs to 'flatfloor.control.tvlqr:TVLQR')")
+
+
+def test_a_plugin_derived_from_a_built_in_reads_its_keys_from_params(derived_file):
+    from flatfloor.config import KalmanConfig, TVLQRConfig
+    from flatfloor.control.tvlqr import lqr_weights
+
+    cfg = load_config(overrides=[
+        "controller.type=derived:MyTVLQR", "controller.params={max_position_error: 0.05}",
+        "observer.type=derived.py:MyKalman", "observer.params={soft_gate: 3.0}",
+    ])
+    roles = resolve_roles(cfg)
+    model = cfg.platform.to_platform()
+    ctrl = roles.make_controller(_trajectory(model), model, cfg.controller, 0.1)
+    assert type(ctrl).__name__ == "TVLQR"  # tvlqr() designs the built-in class
+    expected = tvlqr_gain(model, TVLQRConfig(max_position_error=0.05))
+    np.testing.assert_array_equal(ctrl.reference(0.0)[2], expected)
+    assert lqr_weights(model, TVLQRConfig(max_position_error=0.05)).q[0] == 1 / 0.05**2
+    obs = roles.make_observer(model, 0.1, cfg.sensors, cfg.observer)
+    assert obs.cfg == KalmanConfig(soft_gate=3.0)
+    bad = load_config(overrides=["observer.type=derived.py:MyKalman",
+                                 "observer.params={soft_gat: 3.0}"])
+    with pytest.raises(ConfigError, match="observer: MyKalman could not be built: soft_gat"):
+        resolve_roles(bad).make_observer(model, 0.1, bad.sensors, bad.observer)
+
+
+def tvlqr_gain(model, cfg):
+    from flatfloor.control.tvlqr import tvlqr
+
+    return tvlqr(_trajectory(model), model, cfg, 0.1).reference(0.0)[2]
+
+
+def test_each_built_in_type_resolves_to_its_class_and_takes_its_own_section():
+    from flatfloor.config import ROLE_TYPES, KalmanConfig, TVLQRConfig
+    from flatfloor.control.modulators import PWM, PWPF
+
+    classes = {"controller": {"flatfloor.control.tvlqr:TVLQR": (TVLQR, TVLQRConfig)},
+               "observer": {"flatfloor.control.observer:KalmanFilter":
+                            (KalmanFilter, KalmanConfig)},
+               "modulator": {"sigma_delta": (SigmaDelta, None), "pwpf": (PWPF, None),
+                             "pwm": (PWM, None)}}
+    for section, role in ROLE_TYPES.items():
+        assert set(role.names) == set(classes[section])
+        for name in role.names:
+            cls, model = classes[section][name]
+            cfg = load_config(overrides=[f"{section}.type={name}"])
+            assert resolve_roles(cfg).cls(section) is cls
+            assert isinstance(getattr(cfg, section), model or cls.settings)

@@ -22,6 +22,12 @@ cannot pull, and asking for more than f̄ means "always on").
   seconds, on first then off, naturally sampled (the current request sets the pulse width);
   the on time is rounded to whole periods and to what the minimum on/off times allow.
 
+Each built-in modulator reads its own section model (:class:`~flatfloor.config.SigmaDeltaConfig`,
+:class:`~flatfloor.config.PWPFConfig`, :class:`~flatfloor.config.PWMConfig`). A class of one's
+own derived from one of them and named by ``modulator.type: package.module:Class`` gets a
+plug-in's section: its ``params`` then hold the keys of the built-in it derives from
+(:func:`~flatfloor.config.builtin_settings`).
+
 The wheel torque is not modulated (it is continuous).
 """
 
@@ -29,11 +35,19 @@ from __future__ import annotations
 
 import importlib
 import math
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flatfloor.config import ModulatorConfig
+from flatfloor.config import (
+    ROLE_TYPES,
+    ModulatorBase,
+    PWMConfig,
+    PWPFConfig,
+    SigmaDeltaConfig,
+    builtin_settings,
+)
 from flatfloor.errors import ConfigError
 
 Array = NDArray[np.float64]
@@ -51,15 +65,26 @@ class Modulator:
     ----------
     forces : array_like, shape (n,) — thrust f̄ of each thruster when open [N]
     period_s : controller period h [s]: each command is held this long
-    cfg : ``modulator:`` settings; default :class:`ModulatorConfig()`
+    cfg : ``modulator:`` settings: the section of the modulator's type (of a built-in, its
+        :attr:`settings` model, default its defaults; of a plug-in derived from a built-in,
+        its ``params`` are the built-in's keys)
 
     Attributes
     ----------
     on : ndarray, shape (n,), bool — the valve commands of the current period
+    settings : the section model a built-in modulator reads (None: any modulator section,
+        of which only ``min_on`` and ``min_off`` are read; default :class:`SigmaDeltaConfig()`)
+
+    Raises
+    ------
+    ValueError : non-positive forces or period, or ``params`` that are not the keys of the
+        built-in a plug-in derives from.
     """
 
+    settings: ClassVar[type[ModulatorBase] | None] = None
+
     def __init__(
-        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig | None = None
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorBase | None = None
     ) -> None:
         self.forces = np.array(forces, dtype=float).reshape(-1)
         if np.any(self.forces <= 0) or not np.all(np.isfinite(self.forces)):
@@ -69,7 +94,11 @@ class Modulator:
         self.forces.setflags(write=False)
         self.n = self.forces.size
         self.period_s = float(period_s)
-        self.cfg = cfg if cfg is not None else ModulatorConfig()
+        model = type(self).settings
+        if model is not None:
+            self.cfg: ModulatorBase = builtin_settings(model, cfg)
+        else:
+            self.cfg = cfg if cfg is not None else SigmaDeltaConfig()
         self.min_on = float(self.cfg.min_on)
         self.min_off = float(self.cfg.min_off)
         self._eps = _TIME_TOLERANCE * self.period_s
@@ -141,6 +170,8 @@ class SigmaDelta(Modulator):
     error : ndarray, shape (n,) — requested − delivered impulse so far [N s]
     """
 
+    settings = SigmaDeltaConfig
+
     def reset(self) -> None:
         super().reset()
         self.error = np.zeros(self.n)
@@ -166,8 +197,11 @@ class PWPF(Modulator):
     ConfigError : ``pwpf_off`` is not below ``pwpf_on``.
     """
 
+    settings = PWPFConfig
+    cfg: PWPFConfig
+
     def __init__(
-        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig | None = None
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorBase | None = None
     ) -> None:
         super().__init__(forces, period_s, cfg)
         c = self.cfg
@@ -205,8 +239,11 @@ class PWM(Modulator):
     window.)
     """
 
+    settings = PWMConfig
+    cfg: PWMConfig
+
     def __init__(
-        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig | None = None
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorBase | None = None
     ) -> None:
         super().__init__(forces, period_s, cfg)
         self.window_periods = max(1, round(float(self.cfg.pwm_window) / self.period_s))
@@ -244,16 +281,24 @@ MODULATORS: dict[str, type[Modulator]] = {
     "pwpf": PWPF,
     "pwm": PWM,
 }
-"""The built-in modulators by their ``modulator.type`` name."""
+"""The built-in modulators by their ``modulator.type`` name (the names of
+:data:`flatfloor.config.ROLE_TYPES`; each modulator's class path names it too)."""
 
 
-def make_modulator(cfg: ModulatorConfig, forces: ArrayLike, period_s: float) -> Modulator:
+def builtin_modulator(type_name: str) -> type[Modulator] | None:
+    """The built-in modulator a ``modulator.type`` names (by name or class path), or None."""
+    tag = ROLE_TYPES["modulator"].tag(type_name)
+    return MODULATORS.get(tag)
+
+
+def make_modulator(cfg: ModulatorBase, forces: ArrayLike, period_s: float) -> Modulator:
     """The modulator named by ``cfg.type``.
 
     Parameters
     ----------
-    cfg : ``modulator:`` settings; ``type`` is ``"sigma_delta"``, ``"pwpf"``, ``"pwm"`` or
-        ``"package.module:Class"`` for a :class:`Modulator` subclass of your own
+    cfg : ``modulator:`` settings; ``type`` is ``"sigma_delta"``, ``"pwpf"``, ``"pwm"`` (or
+        their class paths) or ``"package.module:Class"`` for a :class:`Modulator` subclass of
+        your own
     forces : shape (n,) — thrust of each thruster [N]
     period_s : controller period [s]
 
@@ -262,7 +307,7 @@ def make_modulator(cfg: ModulatorConfig, forces: ArrayLike, period_s: float) -> 
     ConfigError : an unknown type (the message names ``modulator.type``).
     """
     kind = cfg.type
-    cls: type[Modulator] | None = MODULATORS.get(kind)
+    cls: type[Modulator] | None = builtin_modulator(kind)
     if cls is None and ":" in kind:
         module, _, name = kind.partition(":")
         try:

@@ -101,7 +101,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 
-from flatfloor.config import ObserverConfig, SensorsConfig
+from flatfloor.config import KalmanConfig, ObserverBase, SensorsConfig, builtin_settings
 from flatfloor.messages.types import MocapPose, WheelEncoder
 from flatfloor.model.dynamics import jacobians
 from flatfloor.model.platform import NX, Platform
@@ -336,7 +336,9 @@ class KalmanFilter:
     period_s : nominal interval between calls of :meth:`step` [s] (the controller period);
         any interval is handled exactly, this one only bounds the history from below
     sensors_cfg : the ``sensors:`` section; its σ's give R
-    cfg : the ``observer:`` section (process noise, gate, history, re-initialisation)
+    cfg : the ``observer:`` section (process noise, gate, history, re-initialisation): a
+        :class:`~flatfloor.config.KalmanConfig` (the section of a plug-in derived from
+        :class:`KalmanFilter`: its ``params`` are the Kalman filter's keys)
     """
 
     def __init__(
@@ -344,12 +346,13 @@ class KalmanFilter:
         platform: Platform,
         period_s: float,
         sensors_cfg: SensorsConfig,
-        cfg: ObserverConfig,
+        cfg: ObserverBase,
     ) -> None:
         if not period_s > 0:
             raise ValueError(f"period_s must be positive, got {period_s}")
         self.platform = platform
         self.period_s = float(period_s)
+        cfg = builtin_settings(KalmanConfig, cfg)
         self.cfg = cfg
         self.nu = platform.nu
         self._r = measurement_covariance(sensors_cfg)

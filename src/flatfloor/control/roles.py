@@ -11,8 +11,13 @@ The config names the class that plays each role of the tracker (DESIGN §3)::
 
 A name is ``module:Class`` (``module`` importable, the current directory on the path as with
 ``python -m``) or ``path/to/file.py:Class``. The modulator also takes the built-in names
-``sigma_delta``, ``pwpf`` and ``pwm``. Each role's own settings go under ``params:`` in its
-section (a free mapping the implementation validates itself; see ``examples/``).
+``sigma_delta``, ``pwpf`` and ``pwm``. The keys of a role's section are those of its type
+(:data:`flatfloor.config.ROLE_TYPES`): a built-in implementation's own keys (e.g.
+``controller.q``, ``modulator.pwpf_gain``), or for a plug-in the keys every type of the role
+shares (``controller.rate``, ``modulator.min_on`` / ``min_off``) and ``params:``, a free
+mapping the implementation validates itself (see ``examples/``). A class of one's own
+derived from a built-in one gets a plug-in's section; the built-in reads its keys from
+``params`` (:func:`flatfloor.config.builtin_settings`).
 
 The roles
 ---------
@@ -33,11 +38,15 @@ modulator   ``(forces, period_s, cfg)``                    ``reset()``,
                                                            ``step(t, f_request) -> bool[n]``
 =========== ============================================== =====================================
 
-``cfg`` is the role's config section (:class:`~flatfloor.config.ControllerConfig`,
-:class:`~flatfloor.config.ObserverConfig`, :class:`~flatfloor.config.ModulatorConfig`),
-``platform`` the controller's :class:`~flatfloor.model.platform.Platform`, ``period_s`` the
-controller period [s], ``trajectory`` a :class:`~flatfloor.control.trajectory.Trajectory`,
-``forces`` the thrust of each thruster, shape (n,) [N]. The built-in
+``cfg`` is the role's config section, the model of its type
+(:data:`~flatfloor.config.ControllerSection`, :data:`~flatfloor.config.ObserverSection`,
+:data:`~flatfloor.config.ModulatorSection`; a plug-in's is
+:class:`~flatfloor.config.ControllerPluginConfig`,
+:class:`~flatfloor.config.ObserverPluginConfig` or
+:class:`~flatfloor.config.ModulatorPluginConfig`), ``platform`` the controller's
+:class:`~flatfloor.model.platform.Platform`, ``period_s`` the controller period [s],
+``trajectory`` a :class:`~flatfloor.control.trajectory.Trajectory`, ``forces`` the thrust of
+each thruster, shape (n,) [N]. The built-in
 :class:`~flatfloor.control.tvlqr.TVLQR` is designed by :func:`flatfloor.control.tvlqr.tvlqr`.
 
 A wrong name, a class without the role's methods, or one that cannot be built from the role's
@@ -67,9 +76,9 @@ from flatfloor.errors import ConfigError
 if TYPE_CHECKING:
     from flatfloor.config import (
         Config,
-        ControllerConfig,
-        ModulatorConfig,
-        ObserverConfig,
+        ControllerBase,
+        ModulatorBase,
+        ObserverBase,
         SensorsConfig,
     )
     from flatfloor.control.trajectory import Trajectory
@@ -180,6 +189,12 @@ def _builtin_modulators() -> dict[str, type]:
     from flatfloor.control.modulators import MODULATORS
 
     return dict(MODULATORS)
+
+
+def _builtin_modulator(type_name: str) -> type | None:
+    from flatfloor.control.modulators import builtin_modulator
+
+    return builtin_modulator(type_name)
 
 
 def _load_file(path: Path, key: str) -> Any:
@@ -305,7 +320,7 @@ def resolve(role_name: str, type_name: str) -> type:
     role = ROLES[role_name]
     key = role.key
     if role_name == "modulator":
-        builtin = _builtin_modulators().get(type_name)
+        builtin = _builtin_modulator(type_name)
         if builtin is not None:
             return builtin
     m = _NAME.match(type_name.strip())
@@ -402,7 +417,7 @@ class RoleClasses:
         return self.cls("modulator")
 
     def make_controller(
-        self, trajectory: Trajectory, platform: Platform, cfg: ControllerConfig, period_s: float
+        self, trajectory: Trajectory, platform: Platform, cfg: ControllerBase, period_s: float
     ) -> Controller:
         """Build the controller for a trajectory."""
         return _build("controller", self.controller, trajectory, platform, cfg, period_s)  # type: ignore[no-any-return]
@@ -412,13 +427,13 @@ class RoleClasses:
         platform: Platform,
         period_s: float,
         sensors_cfg: SensorsConfig,
-        cfg: ObserverConfig,
+        cfg: ObserverBase,
     ) -> Observer:
         """Build the observer."""
         return _build("observer", self.observer, platform, period_s, sensors_cfg, cfg)  # type: ignore[no-any-return]
 
     def make_modulator(
-        self, forces: ArrayLike, period_s: float, cfg: ModulatorConfig
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorBase
     ) -> Modulator:
         """Build the modulator."""
         return _build("modulator", self.modulator, forces, period_s, cfg)  # type: ignore[no-any-return]

@@ -52,8 +52,9 @@ modulator, binary thrusters, a Kalman filter on the paper's sensor noise): mean 
 inertia and thrust error, 3° thruster misalignment and 20 ms valve delay), e_θ about 0.2°,
 about 5 firings/s. Tighter weights (1 cm, 1°, 1 cm/s, 1°/s) gain only a few tenths of a
 millimetre for 70 % more impulse: below ~2 mm the error is the limit cycle of the 1 N s
-pulses (4.5 mm/s each), not the gains. Every maximum is a ``controller:`` key
-(``max_position_error``, …); ``q``, ``r`` and ``qf`` set the diagonals directly.
+pulses (4.5 mm/s each), not the gains. Every maximum is a ``controller:`` key of the
+TVLQR's type (:class:`~flatfloor.config.TVLQRConfig`: ``max_position_error``, …); ``q``, ``r``
+and ``qf`` set the diagonals directly.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ import scipy.linalg
 import scipy.linalg.lapack
 from numpy.typing import ArrayLike, NDArray
 
-from flatfloor.config import ControllerConfig
+from flatfloor.config import ControllerBase, TVLQRConfig, builtin_settings
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.model.dynamics import jacobians
 from flatfloor.model.platform import NX, Platform
@@ -98,7 +99,7 @@ class LqrWeights:
     qf: Array | None
 
 
-def lqr_weights(platform: Platform, cfg: ControllerConfig) -> LqrWeights:
+def lqr_weights(platform: Platform, cfg: TVLQRConfig) -> LqrWeights:
     """Q, R and Q_f of a controller config: the given diagonals, else Bryson's rule.
 
     Raises
@@ -337,7 +338,7 @@ class TVLQR:
 def tvlqr(
     trajectory: Trajectory,
     platform: Platform,
-    cfg: ControllerConfig | None = None,
+    cfg: ControllerBase | None = None,
     period_s: float | None = None,
 ) -> TVLQR:
     """Design the time-varying LQR about a plan.
@@ -346,8 +347,9 @@ def tvlqr(
     ----------
     trajectory : the plan (relaxed model: continuous thrusters)
     platform : the controller's model of the platform
-    cfg : ``controller:`` settings (Q, R, Q_f diagonals or Bryson maxima); default
-        :class:`ControllerConfig()`
+    cfg : ``controller:`` settings (Q, R, Q_f diagonals or Bryson maxima): a
+        :class:`~flatfloor.config.TVLQRConfig`, default its defaults (the section of a
+        plug-in derived from :class:`TVLQR`: its ``params`` are the TVLQR's keys)
     period_s : controller period h [s]; default 1 / ``cfg.rate``
 
     Returns
@@ -357,9 +359,10 @@ def tvlqr(
     Raises
     ------
     ValueError : the trajectory's input size is not the platform's, a weight diagonal has
-        the wrong length, or the period is not positive.
+        the wrong length, the period is not positive, or ``params`` that are not the TVLQR's
+        keys.
     """
-    cfg = cfg if cfg is not None else ControllerConfig()
+    cfg = builtin_settings(TVLQRConfig, cfg)
     h = float(period_s) if period_s is not None else 1.0 / cfg.rate
     if not h > 0 or not math.isfinite(h):
         raise ValueError(f"the controller period must be positive, got {period_s!r}")
