@@ -196,3 +196,102 @@ def test_fingerprint():
     assert fp(["plant.mass=normal(221.67,5)", "seed"], seed=1) != base
     assert fp(["plant.mass=normal(221.67,5)", "seed"], overrides=[*SHORT, "sim.dt=0.0005"]) \
         != base
+
+
+# ----------------------------------------------------------------------------- role types
+
+
+@pytest.fixture
+def pwm_file(tmp_path):
+    path = tmp_path / "pwm.yaml"
+    path.write_text("modulator:\n  type: pwm\n  pwm_window: 0.5\n  min_on: 0.05\n")
+    return str(path)
+
+
+def test_set_modulator_type_over_a_file_of_another_type(pwm_file):
+    """As for ``flatfloor run``: ``--set modulator.type=pwpf`` over a file written for
+    ``pwm`` drops the pwm keys, and every draw is layered as load_config layers it."""
+    from flatfloor.config import PWPFConfig, load_config
+
+    overrides = [*SHORT, "modulator.type=pwpf"]
+    r = resolve(Campaign.from_text("circle", 4, ["plant.mass=normal(221.67,5)"],
+                                   config_files=[pwm_file], overrides=overrides))
+    assert r.base_config == load_config([pwm_file], overrides)
+    assert r.base_config.modulator == PWPFConfig(min_on=0.05)
+    r.validate()
+    for i in range(4):
+        s = r.spec(i)
+        mass = s.values["plant.mass"]
+        assert s.config == load_config([pwm_file], [*overrides, f"plant.mass={mass!r}"])
+    # the same inputs, the same fingerprint
+    again = resolve(Campaign.from_text("circle", 9, ["plant.mass=normal(221.67,5)"],
+                                       config_files=[pwm_file], overrides=overrides))
+    assert again.fingerprint == r.fingerprint
+
+
+def test_choice_of_modulator_types(pwm_file):
+    """A drawn type drops the base type's keys that it does not have, before the run's other
+    draws whatever the order of the dispersions."""
+    from flatfloor.config import PWMConfig, PWPFConfig, load_config
+
+    disperse = ["modulator.min_on=uniform(0.05,0.15)", "modulator.type=choice(pwm,pwpf)"]
+    r = resolve(Campaign.from_text("circle", 20, disperse, config_files=[pwm_file],
+                                   overrides=SHORT))
+    r.validate()
+    specs = [r.spec(i) for i in range(20)]
+    assert {s.values["modulator.type"] for s in specs} == {"pwm", "pwpf"}
+    for s in specs:
+        m = s.config.modulator
+        assert m.type == s.values["modulator.type"] and m.min_on == s.values["modulator.min_on"]
+        assert m == (PWMConfig(pwm_window=0.5, min_on=m.min_on) if m.type == "pwm"
+                     else PWPFConfig(min_on=m.min_on))
+        assert s.config == load_config([pwm_file], [
+            *SHORT, f"modulator.type={m.type}", f"modulator.min_on={m.min_on!r}"])
+    swapped = resolve(Campaign.from_text("circle", 20, disperse[::-1],
+                                         config_files=[pwm_file], overrides=SHORT))
+    assert swapped.fingerprint == r.fingerprint
+    assert [swapped.spec(i).config for i in range(20)] == [s.config for s in specs]
+
+
+def test_key_of_a_drawn_type():
+    """A key of another type than the base config's is accepted when every type drawn has
+    it (its base value is that type's default)."""
+    r = resolve(Campaign.from_text(
+        "circle", 5, ["modulator.pwpf_gain=uniform(10,20)", "modulator.type=choice(pwpf)"],
+        overrides=SHORT))
+    for i in range(5):
+        m = r.spec(i).config.modulator
+        assert m.type == "pwpf" and 10 <= m.pwpf_gain < 20
+    with pytest.raises(CampaignError) as e:
+        resolve(Campaign.from_text(
+            "circle", 5, ["modulator.pwpf_gain=uniform(10,20)",
+                          "modulator.type=choice(pwpf,pwm)"], overrides=SHORT))
+    msg = str(e.value)
+    assert "modulator.pwpf_gain is not a key of modulator type 'pwm'" in msg
+    assert "(it belongs to 'pwpf')" in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize(
+    "disperse, overrides, wants",
+    [("modulator.pwpf_gain=uniform(10,20)", [],
+      ["modulator.pwpf_gain is not a key of modulator type 'sigma_delta'",
+       "(it belongs to 'pwpf')", "--set modulator.type=pwpf"]),
+     ("modulator.pwm_window=uniform(0.5,1)", ["modulator.type=pwpf"],
+      ["modulator.pwm_window is not a key of modulator type 'pwpf'", "(it belongs to 'pwm')"]),
+     ("controller.params=choice(1)", [],
+      ["controller.params is not a key of controller type 'flatfloor.control.tvlqr:TVLQR'",
+       "plug-in types"])],
+)
+def test_key_of_another_type_is_a_one_line_error(tmp_path, capsys, disperse, overrides, wants):
+    argv = ["sweep", "circle", "--runs", "3", "--disperse", disperse,
+            "--out", str(tmp_path / "c")]
+    for o in overrides:
+        argv += ["--set", o]
+    status = main(argv)
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err.startswith(f"flatfloor: error: --disperse {disperse!r}: ")
+    assert err.count("\n") == 1 and "Traceback" not in err
+    for want in wants:
+        assert want in err, err
+    assert not (tmp_path / "c").exists()  # nothing written

@@ -16,11 +16,21 @@ the campaign disperses it: ``--disperse seed`` gives every run a fresh seed draw
 
 Configs
 -------
-Each run's config is the base config (built-in defaults ← ``--config`` files ← ``--set``) with
-the drawn values set on the raw mapping before validation, exactly as if they were ``--set``
-last; so ``plant`` keys still default to ``platform`` keys (dispersing ``platform.mass`` moves
-the truth's mass too unless ``plant.mass`` is set). Relative ``floor.map`` paths are made
-absolute against the working directory, so that workers anywhere read the same file.
+Each run's config is the base config (built-in defaults ← ``--config`` files ← ``--set``,
+layered by :func:`flatfloor.config.merge_layer` and :func:`flatfloor.config.apply_override`
+as :func:`flatfloor.config.load_config` layers them) with the drawn values set on the raw
+mapping before validation, exactly as if they were ``--set`` last; so ``plant`` keys still
+default to ``platform`` keys (dispersing ``platform.mass`` moves the truth's mass too unless
+``plant.mass`` is set). Relative ``floor.map`` paths are made absolute against the working
+directory, so that workers anywhere read the same file.
+
+A drawn ``type`` of a role's section (``--disperse modulator.type=choice(pwm, pwpf)``) is set
+before the run's other draws, whatever the order of the ``--disperse`` options, and drops the
+keys of the base config's type that the drawn one does not have, as ``--set modulator.type``
+does. A dispersed key of a role's section must be a key of the type every run has: the base
+config's type (set it with ``--config`` or ``--set modulator.type=...``), or, when the type
+is dispersed with ``choice``, each type it can draw. Otherwise the campaign is refused before
+anything runs, naming the key and the types it belongs to.
 """
 
 from __future__ import annotations
@@ -36,9 +46,19 @@ from typing import Any
 import numpy as np
 
 from flatfloor.campaign.criteria import Criterion, parse_criterion
-from flatfloor.campaign.dispersion import Dispersion, Value, format_value, parse_dispersion
+from flatfloor.campaign.dispersion import Choice, Dispersion, Value, format_value, parse_dispersion
 from flatfloor.campaign.errors import CampaignError
-from flatfloor.config import Config, build_config, config_to_dict, load_config, parse_override
+from flatfloor.config import (
+    PLUGIN_TAG,
+    ROLE_TYPES,
+    Config,
+    apply_override,
+    build_config,
+    config_to_dict,
+    load_config,
+    merge_layer,
+    parse_override,
+)
 from flatfloor.errors import ConfigError
 from flatfloor.running.description import check_start_on_floor
 from flatfloor.scenarios import registry
@@ -139,36 +159,23 @@ def run_rng(campaign_seed: int, run: int, name: str) -> np.random.Generator:
     )
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def _set(raw: dict[str, Any], path: Sequence[str], value: Any) -> None:
-    node = raw
-    for part in path[:-1]:
-        child = node.get(part)
-        if not isinstance(child, dict):
-            child = {}
-            node[part] = child
-        node = child
-    node[path[-1]] = value
-
-
 def _raw_config(files: Sequence[str], overrides: Sequence[str]) -> dict[str, Any]:
-    """The merged, unvalidated mapping that :func:`load_config` validates (called after it
-    succeeded, so every file reads and every override parses)."""
+    """The merged, unvalidated mapping that :func:`load_config` validates, layered as it
+    layers it (called after it succeeded, so every file reads and every override parses)."""
     import yaml
 
     raw: dict[str, Any] = {}
     for f in files:
-        raw = _merge(raw, yaml.safe_load(Path(f).read_text()) or {})
+        raw = merge_layer(raw, yaml.safe_load(Path(f).read_text()) or {})
     for text in overrides:
         keys, value = parse_override(text)
-        _set(raw, keys, value)
+        apply_override(raw, keys, value)
     return raw
+
+
+def _is_role_type(d: Dispersion) -> bool:
+    """Whether ``d`` draws the ``type`` of a role's section (set before the other draws)."""
+    return len(d.path) == 2 and d.path[0] in ROLE_TYPES and d.path[1] == "type"
 
 
 def _absolute_map(raw: dict[str, Any]) -> None:
@@ -179,11 +186,50 @@ def _absolute_map(raw: dict[str, Any]) -> None:
             floor["map"] = str((Path.cwd() / Path(m).expanduser()).resolve())
 
 
-def _base_value(cfg: Config, key: str) -> Any:
+def _shown_types(tags: Sequence[str]) -> str:
+    shown = ["plug-in types" if t == PLUGIN_TAG else repr(t) for t in tags]
+    return ", ".join(shown) if shown else "no type"
+
+
+def _base_value(cfg: Config, d: Dispersion, types: dict[str, list[Any]]) -> Any:
+    """The base config's value of the key ``d`` disperses (``types``: each dispersed role
+    type's ``choice`` options, by section). Of a role's section, the key must be one of the
+    type each run has: the base config's, or each type a ``choice`` of types draws (then the
+    value is that type's default).
+
+    Raises
+    ------
+    CampaignError : the key belongs to another type than the runs' (naming it and whose).
+    """
+    key = d.key
     if key == "seed":
         return cfg.seed
     section, name = key.split(".")
-    return getattr(getattr(cfg, section), name)
+    if section not in ROLE_TYPES:
+        return getattr(getattr(cfg, section), name)
+    role = ROLE_TYPES[section]
+    base_type = getattr(cfg, section).type
+    run_types = types.get(section, [base_type])
+    lacking = [t for t in run_types if name not in role.models[role.tag(t)].model_fields]
+    if lacking:
+        owners = role.owners(name)
+        example = next((t for t in owners if t != PLUGIN_TAG), "package.module:Class")
+        if section in types:
+            drawn = f" that --disperse {section}.type draws"
+            fix = "draw only types that have it"
+        else:
+            drawn = ""
+            fix = f"set the type first, e.g. --set {section}.type={example}"
+        raise CampaignError(
+            f"--disperse {d.source!r}: {key} is not a key of {section} type "
+            f"{', '.join(dict.fromkeys(repr(t) for t in lacking))}{drawn} (it belongs to "
+            f"{_shown_types(owners)}): a dispersed key must be a key of every run's {section} "
+            f"type; {fix}"
+        )
+    if name in type(getattr(cfg, section)).model_fields:
+        return getattr(getattr(cfg, section), name)
+    model = role.models[role.tag(run_types[0])]
+    return model.model_fields[name].get_default(call_default_factory=True)
 
 
 def _canonical(data: Any) -> str:
@@ -223,6 +269,7 @@ class ResolvedCampaign:
         seed = self.base_config.seed
         lists: dict[str, list[Any]] = {}
         drawn: list[str] = []
+        sets: list[tuple[bool, list[str], Any]] = []
         for slot in self.slots:
             d = slot.disp
             v = d.dist.draw(run_rng(c.seed, i, d.name), slot.length)
@@ -238,7 +285,10 @@ class ResolvedCampaign:
                 values.update(zip(slot.columns, v, strict=True))
             else:
                 values[slot.columns[0]] = v
-            _set(raw, d.path, copy.deepcopy(v))
+            sets.append((not _is_role_type(d), list(d.path), copy.deepcopy(v)))
+        # a role's type first, as if --set before the other draws (whatever their order)
+        for _, path, v in sorted(sets, key=lambda t: t[0]):
+            apply_override(raw, path, v)
         _absolute_map(raw)
         try:
             cfg = build_config(raw, f"run {i}")
@@ -285,6 +335,11 @@ def _slots(campaign: Campaign, cfg: Config) -> list[_Slot]:
     whole: set[str] = set()
     indexed: set[str] = set()
     n_thrusters = len(cfg.plant.thruster_specs())
+    types = {
+        d.path[0]: list(d.dist.options)
+        for d in campaign.dispersions
+        if _is_role_type(d) and d.index is None and isinstance(d.dist, Choice)
+    }
     for d in campaign.dispersions:
         if d.name in names:
             raise CampaignError(f"--disperse {d.source!r}: {d.name} is dispersed twice")
@@ -294,7 +349,7 @@ def _slots(campaign: Campaign, cfg: Config) -> list[_Slot]:
             raise CampaignError(
                 f"--disperse {d.source!r}: {d.key} is dispersed both whole and by element"
             )
-        base = _base_value(cfg, d.key)
+        base = _base_value(cfg, d, types)
         if base is None and d.key in _PER_THRUSTER_NEUTRAL:
             base = [_PER_THRUSTER_NEUTRAL[d.key]] * n_thrusters
         is_list = isinstance(base, list | tuple)
