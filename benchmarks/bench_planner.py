@@ -4,7 +4,7 @@ against the paper's own stack, Drake ``DirectCollocation`` + IPOPT, on identical
 Run:  .venv/bin/python benchmarks/bench_planner.py [--quick] [--no-drake] [--repeats N]
 
 Identical problem on both sides: the same 41 knots, Drake's Hermite–Simpson collocation
-(the compressed form of DESIGN §4, as ours), the same per-knot cost Σ_k u_kᵀ R u_k (added as
+(the compressed form of docs/design.md §4, as ours), the same per-knot cost Σ_k u_kᵀ R u_k (added as
 one quadratic cost per knot's input — Drake's AddRunningCost would weight it by the time
 step), the same thrust/torque bounds at every knot, the same state bounds at the interior
 knots, the same fixed end states, and the same dynamics: Drake's system is a

@@ -1,4 +1,4 @@
-# The ESA ORGL floating platform (ACROBAT + SATSIM + RECAP), DESIGN §1.
+# The ESA ORGL floating platform (ACROBAT + SATSIM + RECAP), docs/design.md §1.
 # SI units and radians, except keys ending in _deg.
 platform:
   mass: 221.67             # [kg] paper Table 1

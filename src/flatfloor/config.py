@@ -635,7 +635,7 @@ def section_keys(section: str) -> list[str]:
 
 
 class ScenarioConfig(Section):
-    """Scenario parameters (DESIGN §5); each scenario reads the keys it needs."""
+    """Scenario parameters (docs/design.md §5); each scenario reads the keys it needs."""
 
     initial_state: State7 = Field(
         (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), description="coast: the release state"

@@ -1,4 +1,4 @@
-"""``flatfloor plan``: the JSON contract of DESIGN §7 and one-line errors with exit status 2."""
+"""``flatfloor plan``: the JSON contract (docs/design.md §7), one-line errors with exit status 2."""
 
 import argparse
 import json

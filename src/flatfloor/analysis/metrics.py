@@ -1,4 +1,4 @@
-"""Tracking metrics as the paper's Table 2 (DESIGN §6).
+"""Tracking metrics as the paper's Table 2 (docs/design.md §6).
 
 The metrics are accumulated as the run goes (:class:`MetricsAccumulator`), block by block,
 so a run of hours needs no more memory than a run of minutes. Sums are taken over fixed

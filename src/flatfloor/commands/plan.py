@@ -1,6 +1,6 @@
 """``flatfloor plan``: plan one optimal trajectory between two states and write it as JSON.
 
-Contract (DESIGN §7)::
+Contract (docs/design.md §7)::
 
     flatfloor plan --from S --to S --duration T [--knots N] [--config …] [--set …] --out FILE.json
 

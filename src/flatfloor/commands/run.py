@@ -1,6 +1,6 @@
 """``flatfloor run SCENARIO``: run a scenario and write its outputs.
 
-Outputs (DESIGN §7): ``metrics.json``, ``timeseries.csv``, ``events.json``, ``log.mcap``
+Outputs (docs/design.md §7): ``metrics.json``, ``timeseries.csv``, ``events.json``, ``log.mcap``
 (every topic, ROS 2 encoding; written as the run goes, as ``log.partial.mcap`` until the run
 is complete), ``figures/*.png`` and ``report.html``. ``--live`` streams the run to Foxglove.
 On a terminal a progress bar shows on runs longer than a second (stderr; ``--quiet`` turns it

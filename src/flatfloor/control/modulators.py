@@ -1,4 +1,4 @@
-"""Modulators: continuous thruster force requests → on/off valve commands (DESIGN §4).
+"""Modulators: continuous thruster force requests → on/off valve commands (docs/design.md §4).
 
 A modulator runs once per controller period h: it takes the force each thruster should give
 over the coming period and returns which valves to open for that period (the command is held

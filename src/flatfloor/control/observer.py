@@ -1,4 +1,4 @@
-"""Kalman filter observer on the 7-state platform model (DESIGN §4, paper eqs. (1) and (3)).
+"""Kalman filter observer on the 7-state platform model (docs/design.md §4, paper eqs. (1) and (3)).
 
 State ``x = [x, y, θ, ẋ, ẏ, θ̇, ω_w]`` in [m, m, rad, m/s, m/s, rad/s, rad/s]; the heading
 estimate is kept wrapped into [−π, π).

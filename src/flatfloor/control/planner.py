@@ -1,4 +1,4 @@
-"""The paper's trajectory planner (eq. 2, DESIGN §4): Hermite–Simpson direct collocation.
+"""The paper's trajectory planner (eq. 2, docs/design.md §4): Hermite–Simpson direct collocation.
 
 Problem, over N knots ``t_k = k Δt`` with ``Δt = duration / (N − 1)``::
 
@@ -192,7 +192,7 @@ class PlanResult:
         }
 
     def to_json(self) -> dict[str, Any]:
-        """JSON data of DESIGN §7: t, x, u (and dx), cost, solve_time_s, iterations, status."""
+        """The plan JSON (docs/design.md §7): t, x, u, dx, cost, solve_time_s, iterations, status."""
         return self.trajectory.to_json(self.meta())
 
     def save(self, path: str | os.PathLike[str]) -> None:

@@ -1,6 +1,6 @@
 """Replaceable modules: the implementation of each role, named in the config.
 
-The config names the class that plays each role of the tracker (DESIGN §3)::
+The config names the class that plays each role of the tracker (docs/design.md §3)::
 
     controller:
       type: flatfloor.control.tvlqr:TVLQR        # the default

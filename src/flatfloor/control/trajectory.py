@@ -3,7 +3,7 @@
 Between knots the state is the cubic Hermite interpolant of the knot states and their
 derivatives (the polynomial Hermite–Simpson collocation assumes: its midpoint
 ``x_{k+½} = (x_k + x_{k+1})/2 + Δt/8 (f_k − f_{k+1})`` is this cubic at the half step) and the
-input is a first-order hold (linear between knots), as in DESIGN §4.
+input is a first-order hold (linear between knots), as in docs/design.md §4.
 
 State ``x = [x, y, θ, ẋ, ẏ, θ̇, ω_w]`` in [m, m, rad, m/s, m/s, rad/s, rad/s]; the heading is
 continuous (never wrapped), so a full lap ends near θ₀ + 2π.
@@ -212,7 +212,7 @@ class Trajectory:
     # ------------------------------------------------------------------ JSON
 
     def to_json(self, meta: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """The trajectory as plain JSON data (DESIGN §7).
+        """The trajectory as plain JSON data (docs/design.md §7).
 
         Keys ``t`` (N), ``x`` (N×7), ``u`` (N×nu), ``dx`` (N×7), then the entries of ``meta``
         (the planner adds ``cost``, ``solve_time_s``, ``iterations``, ``status``). Floats are

@@ -1,4 +1,4 @@
-"""Time-varying LQR about a planned trajectory of the relaxed model (DESIGN §4).
+"""Time-varying LQR about a planned trajectory of the relaxed model (docs/design.md §4).
 
 The relaxed model treats every thruster as a continuous force (possibly negative: the
 allocation, :mod:`flatfloor.control.allocation`, turns a negative request on one thruster into

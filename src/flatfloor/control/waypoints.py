@@ -1,4 +1,4 @@
-"""Waypoint lists for the scenarios (DESIGN §5)."""
+"""Waypoint lists for the scenarios (docs/design.md §5)."""
 
 from __future__ import annotations
 

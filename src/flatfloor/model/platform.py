@@ -5,7 +5,7 @@ body-frame point of application, a direction and a force; the body-frame wrench 
 (:attr:`Platform.wrench_matrix`) and the paper's B matrix (:func:`Platform.input_matrix`)
 follow from that list.
 
-The default list is the ESA layout (DESIGN §1): four counter-facing pairs on the arm r.
+The default list is the ESA layout (docs/design.md §1): four counter-facing pairs on the arm r.
 
 === ========= ========= ======
  i  position  direction torque
