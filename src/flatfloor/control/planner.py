@@ -192,7 +192,7 @@ class PlanResult:
         }
 
     def to_json(self) -> dict[str, Any]:
-        """The plan JSON (docs/design.md §7): t, x, u, dx, cost, solve_time_s, iterations, status."""
+        """The plan JSON of docs/design.md §7 (t, x, u, dx, cost, solve_time_s, …)."""
         return self.trajectory.to_json(self.meta())
 
     def save(self, path: str | os.PathLike[str]) -> None:
