@@ -332,3 +332,59 @@ def test_report_renders_in_chromium_and_the_replay_plays(circle_run, tmp_path):
     finally:
         browser.close()
     assert (ARTEFACTS / "report.png").stat().st_size > 50_000
+
+
+def _log_with_config(path: Path, config: dict) -> None:
+    """A short recording (reference and pose, 10 s at 10 Hz) whose metadata holds ``config``
+    as a run's log does."""
+    from mcap_ros2.writer import Writer
+
+    from flatfloor.io.mcap_log import start_metadata
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        for name, record in start_metadata(config, "line", ["flatfloor", "run"]).items():
+            w.add_metadata(name, record)
+        pose_name, ref_name = "geometry_msgs/PoseStamped", "flatfloor_msgs/Reference"
+        pose_schema = w.register_msgdef(pose_name, rt.schema_text(pose_name))
+        ref_schema = w.register_msgdef(ref_name, rt.schema_text(ref_name))
+        for k in range(101):
+            t_ns = k * 100_000_000
+            ref = rt.ReferenceState(t_ns, np.array([0.01 * k / 10, 1.5, 0, 0.01, 0, 0, 0]),
+                                    np.zeros(9))
+            w.write_message("/controller/reference", ref_schema, rt.to_ros(ref), t_ns, t_ns)
+            pose = {"header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9},
+                               "frame_id": "world"},
+                    "pose": {"position": {"x": ref.x[0], "y": 1.5, "z": 0.0},
+                             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+            w.write_message("/mocap/pose", pose_schema, pose, t_ns, t_ns)
+        w.finish()
+
+
+@pytest.mark.parametrize("style", ["old", "new"])
+def test_report_uses_the_logged_platform_whatever_the_role_sections(tmp_path, style):
+    """The report validates only the sections it reads: a log written when the controller,
+    modulator and observer sections held the keys of every type (and ``params: {}``) still
+    gives its own platform, as a log of today's config does."""
+    from flatfloor.config import build_config, config_to_dict
+    from flatfloor.errors import ConfigError
+    from flatfloor.io.report import _config_model, run_from_log
+
+    config = config_to_dict(build_config(
+        {"platform": {"mass": 250.0, "radius": 0.4}, "floor": {"map": "flat"}}))
+    if style == "old":
+        config["modulator"] = {"type": "sigma_delta", "params": {}, "min_on": 0.1,
+                               "min_off": 0.2, "pwm_window": 1.0, "pwpf_gain": 16.0,
+                               "pwpf_time_constant": 1.0, "pwpf_on": 0.5, "pwpf_off": 0.1}
+        config["controller"] = {**config["controller"], "params": {}}
+        config["observer"] = {**config["observer"], "params": {}}
+        with pytest.raises(ConfigError, match="not a key of"):
+            build_config(config)  # the whole logged config no longer validates
+    path = tmp_path / "log.mcap"
+    _log_with_config(path, config)
+    run = run_from_log(path)
+    model = _config_model(run.config)
+    assert model.platform.mass == 250.0 and model.plant.mass == 250.0
+    assert model.platform.radius == 0.4 and run.geometry.radius == 0.4
+    assert model.floor.map == "flat"
+    assert main(["report", str(path), "--out", str(tmp_path / "report"), "--quiet"]) == 0

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.result import ResultKeeper, SimResult
+from flatfloor.messages.registry import spec_of
 from flatfloor.messages.types import (
     Message,
     MocapPose,
@@ -31,15 +32,21 @@ from flatfloor.messages.types import (
 from flatfloor.model.platform import NX
 from flatfloor.runtime.node import NS_PER_S, Node, Port
 
-ALL_PORTS: dict[str, Port] = {
-    "truth": Port("/truth/state", PlatformState),
-    "mocap": Port("/mocap/pose", MocapPose),
-    "encoder": Port("/wheel/encoder", WheelEncoder),
-    "estimate": Port("/observer/estimate", StateEstimate),
-    "reference": Port("/controller/reference", ReferenceState),
-    "thrusters": Port("/cmd/thrusters", ThrusterCommand),
-    "wheel": Port("/cmd/wheel", WheelCommand),
+RECORDED: dict[str, type[Message]] = {
+    "truth": PlatformState,
+    "mocap": MocapPose,
+    "encoder": WheelEncoder,
+    "estimate": StateEstimate,
+    "reference": ReferenceState,
+    "thrusters": ThrusterCommand,
+    "wheel": WheelCommand,
 }
+"""What the recorder can record: port name → the message class (on its default topic)."""
+
+ALL_PORTS: dict[str, Port] = {
+    name: Port(spec_of(cls).topic, cls) for name, cls in RECORDED.items()
+}
+"""The recorder's ports: each message of :data:`RECORDED` on its default topic."""
 
 _NAN7 = [math.nan] * 7
 

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from flatfloor.control.roles import Controller, Modulator, Observer
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.errors import ConfigError
+from flatfloor.messages import topics
 from flatfloor.messages.types import (
     ControlRequest,
     Message,
@@ -75,7 +76,7 @@ class PlannerNode(Node):
 
     name = "planner"
     inputs: Mapping[str, Port] = {}
-    outputs = {"trajectory": Port("/planner/trajectory", PlannedTrajectory)}
+    outputs = {"trajectory": Port(topics.PLANNER_TRAJECTORY, PlannedTrajectory)}
 
     def __init__(self, trajectory: Trajectory, period_ns: int, laps: int = 1) -> None:
         self.trajectory = trajectory
@@ -123,12 +124,12 @@ class ObserverNode(Node):
 
     name = "observer"
     inputs = {
-        "mocap": Port("/mocap/pose", MocapPose),
-        "encoder": Port("/wheel/encoder", WheelEncoder),
-        "thrusters": Port("/cmd/thrusters", ThrusterCommand),
-        "wheel": Port("/cmd/wheel", WheelCommand),
+        "mocap": Port(topics.MOCAP_POSE, MocapPose),
+        "encoder": Port(topics.WHEEL_ENCODER, WheelEncoder),
+        "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand),
+        "wheel": Port(topics.CMD_WHEEL, WheelCommand),
     }
-    outputs = {"estimate": Port("/observer/estimate", StateEstimate)}
+    outputs = {"estimate": Port(topics.OBSERVER_ESTIMATE, StateEstimate)}
 
     def __init__(
         self, observer: Observer, platform: Platform, x0: NDArray[np.float64], period_ns: int
@@ -221,12 +222,12 @@ class ControllerNode(Node):
 
     name = "controller"
     inputs = {
-        "estimate": Port("/observer/estimate", StateEstimate),
-        "trajectory": Port("/planner/trajectory", PlannedTrajectory),
+        "estimate": Port(topics.OBSERVER_ESTIMATE, StateEstimate),
+        "trajectory": Port(topics.PLANNER_TRAJECTORY, PlannedTrajectory),
     }
     outputs = {
-        "request": Port("/controller/request", ControlRequest),
-        "reference": Port("/controller/reference", ReferenceState),
+        "request": Port(topics.CONTROLLER_REQUEST, ControlRequest),
+        "reference": Port(topics.CONTROLLER_REFERENCE, ReferenceState),
     }
 
     def __init__(
@@ -301,10 +302,10 @@ class ModulatorNode(Node):
     """
 
     name = "modulator"
-    inputs = {"request": Port("/controller/request", ControlRequest)}
+    inputs = {"request": Port(topics.CONTROLLER_REQUEST, ControlRequest)}
     outputs = {
-        "thrusters": Port("/cmd/thrusters", ThrusterCommand),
-        "wheel": Port("/cmd/wheel", WheelCommand),
+        "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand),
+        "wheel": Port(topics.CMD_WHEEL, WheelCommand),
     }
 
     def __init__(

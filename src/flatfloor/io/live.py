@@ -17,6 +17,7 @@ from typing import Any
 
 from flatfloor.errors import FlatfloorError
 from flatfloor.messages import ros as rt
+from flatfloor.messages.registry import MESSAGES
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -91,12 +92,12 @@ class LiveView:
                 context=self.context)
 
     def advertise_all(self) -> None:
-        """Offer every topic a run logs (:data:`~flatfloor.messages.ros.TOPICS`, ``/tf``
+        """Offer every topic a run logs (each message's default topic, and the views ``/tf``
         and ``/planner/path``), so that a client sees them all from the start."""
-        for topic, msg_type in rt.TOPICS.items():
-            self.advertise(topic, rt.ros_type(msg_type))
-        self.advertise("/tf", "tf2_msgs/TFMessage")
-        self.advertise("/planner/path", "nav_msgs/Path")
+        for spec in MESSAGES.values():
+            self.advertise(spec.topic, spec.ros_type)
+        for topic, type_name in rt.VIEWS.items():
+            self.advertise(topic, type_name)
 
     def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int,
               publish_time_ns: int) -> None:

@@ -32,6 +32,27 @@ from numpy.typing import NDArray
 from flatfloor.analysis.metrics import METRIC_KEYS, compute_metrics
 from flatfloor.analysis.result import SimResult
 from flatfloor.errors import FlatfloorError
+from flatfloor.messages.topics import (
+    CMD_THRUSTERS,
+    CMD_WHEEL,
+    CONTROLLER_REFERENCE,
+    MOCAP_POSE,
+    OBSERVER_ESTIMATE,
+    PLANNER_TRAJECTORY,
+    PLANT_STATS,
+    TRUTH_STATE,
+    WHEEL_ENCODER,
+)
+from flatfloor.messages.types import (
+    MocapPose,
+    PlannedTrajectory,
+    PlatformState,
+    ReferenceState,
+    StateEstimate,
+    ThrusterCommand,
+    WheelCommand,
+    WheelEncoder,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -127,12 +148,15 @@ class ReportRun:
 
 def _config_model(config: dict[str, Any] | None) -> Any:
     """The :class:`~flatfloor.config.Config` of logged config data (defaults if None or
-    if it no longer validates)."""
+    if it no longer validates). Only the sections the report reads (``platform``, ``plant``,
+    ``floor``) are validated; the others are left at their defaults, so that a log whose
+    other sections this version no longer reads (e.g. a ``modulator:`` with the keys of
+    every type) still gives its own platform."""
     from flatfloor.config import Config, build_config
 
     if config is None:
         return Config()
-    raw = {k: v for k, v in config.items() if k != "plant"}
+    raw = {k: v for k, v in config.items() if k in ("platform", "floor")}
     platform = dict(config.get("platform") or {})
     plant = {k: v for k, v in (config.get("plant") or {}).items() if platform.get(k) != v}
     raw["plant"] = plant
@@ -189,30 +213,19 @@ def result_from_log(log: LogData) -> tuple[SimResult, dict[str, Any]]:
     ------
     ReportError : no truth and no motion-capture pose in the log
     """
-    from flatfloor.messages.types import (
-        MocapPose,
-        PlannedTrajectory,
-        PlatformState,
-        ReferenceState,
-        StateEstimate,
-        ThrusterCommand,
-        WheelCommand,
-        WheelEncoder,
-    )
-
-    truth = log.first_of(PlatformState, preferred="/truth/state")
-    mocap = log.first_of(MocapPose, preferred="/mocap/pose")
-    ref = log.first_of(ReferenceState, preferred="/controller/reference")
-    est = log.first_of(StateEstimate, preferred="/observer/estimate")
-    enc = log.first_of(WheelEncoder, preferred="/wheel/encoder")
-    thr = log.first_of(ThrusterCommand, preferred="/cmd/thrusters")
-    whl = log.first_of(WheelCommand, preferred="/cmd/wheel")
-    traj = log.first_of(PlannedTrajectory, preferred="/planner/trajectory")
+    truth = log.first_of(PlatformState, preferred=TRUTH_STATE)
+    mocap = log.first_of(MocapPose, preferred=MOCAP_POSE)
+    ref = log.first_of(ReferenceState, preferred=CONTROLLER_REFERENCE)
+    est = log.first_of(StateEstimate, preferred=OBSERVER_ESTIMATE)
+    enc = log.first_of(WheelEncoder, preferred=WHEEL_ENCODER)
+    thr = log.first_of(ThrusterCommand, preferred=CMD_THRUSTERS)
+    whl = log.first_of(WheelCommand, preferred=CMD_WHEEL)
+    traj = log.first_of(PlannedTrajectory, preferred=PLANNER_TRAJECTORY)
     if truth is None and mocap is None:
         found = ", ".join(sorted({*log.topics, *log.other_topics})) or "no topics"
         raise ReportError(
-            f"{log.path}: no flatfloor topics to report on: needs /truth/state "
-            f"(nav_msgs/Odometry or flatfloor_msgs/PlatformState) or /mocap/pose "
+            f"{log.path}: no flatfloor topics to report on: needs {TRUTH_STATE} "
+            f"(nav_msgs/Odometry or flatfloor_msgs/PlatformState) or {MOCAP_POSE} "
             f"(geometry_msgs/PoseStamped), found {found}"
         )
     end_ns: int | None = int(ref.log_times[-1]) if ref is not None and ref.messages else None
@@ -254,7 +267,7 @@ def result_from_log(log: LogData) -> tuple[SimResult, dict[str, Any]]:
             _zoh(rows, thr, _n_thrusters(thr), lambda m: m.on, 0.0),
         ]),
     )
-    stats_td = log.topics.get("/plant/stats")
+    stats_td = log.topics.get(PLANT_STATS)
     stats = None
     if stats_td is not None and stats_td.messages:
         s = stats_td.messages[-1]

@@ -1,22 +1,12 @@
-"""Typed messages exchanged by nodes on named topics.
+"""Typed messages exchanged by nodes on named topics: the one definition of each.
 
-Each mirrors a ROS 2 type so topics map one to one onto a ROS 2 system:
+Every class declares, with :func:`~flatfloor.messages.registry.message`, the ROS 2 type it is
+encoded as, its default topic (:mod:`flatfloor.messages.topics`) and the shape of each field;
+the registry (:mod:`flatfloor.messages.registry`) serves that to the codec, the transport,
+the log and the recorder. The table of all of them is in :mod:`flatfloor.messages`.
 
-============================ ====================================== =========================
-message                      ROS 2 counterpart                      default topic
-============================ ====================================== =========================
-:class:`PlatformState`       nav_msgs/Odometry (+ wheel speed)      ``/truth/state``
-:class:`MocapPose`           geometry_msgs/PoseStamped + Twist      ``/mocap/pose``
-:class:`WheelEncoder`        std_msgs/Float64 (stamped)             ``/wheel/encoder``
-:class:`StateEstimate`       nav_msgs/Odometry with covariance      ``/observer/estimate``
-:class:`PlannedTrajectory`   trajectory knots (x, u, ẋ)              ``/planner/trajectory``
-:class:`ReferenceState`      trajectory point (x, u)                ``/controller/reference``
-:class:`ControlRequest`      continuous wrench request              ``/controller/request``
-:class:`ThrusterCommand`     thruster command array (bool[])        ``/cmd/thrusters``
-:class:`WheelCommand`        wheel torque command                   ``/cmd/wheel``
-============================ ====================================== =========================
-
-Times are integer nanoseconds (``stamp_ns``) on the executor's clock.
+Times are integer nanoseconds (``stamp_ns``) on the executor's clock. Shapes: ``n`` is the
+platform's number of thrusters, ``N`` a trajectory's number of knots.
 """
 
 from __future__ import annotations
@@ -26,6 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from flatfloor.messages import topics
+from flatfloor.messages.registry import message
+
 
 @dataclass(frozen=True, slots=True)
 class Message:
@@ -34,6 +27,8 @@ class Message:
     stamp_ns: int
 
 
+@message("flatfloor_msgs/PlatformState", topics.TRUTH_STATE, {"x": (7,)},
+         alternates=("nav_msgs/Odometry",))
 @dataclass(frozen=True, slots=True)
 class PlatformState(Message):
     """A full state x, shape (7,) — [x, y, θ, ẋ, ẏ, θ̇, ω_w]
@@ -42,6 +37,10 @@ class PlatformState(Message):
     x: NDArray[np.float64]
 
 
+@message("flatfloor_msgs/MocapPose", topics.MOCAP_POSE,
+         {"position": (2,), "orientation": (4,), "theta": (), "velocity": (2,),
+          "angular_velocity": ()},
+         alternates=("geometry_msgs/PoseStamped",))
 @dataclass(frozen=True, slots=True)
 class MocapPose(Message):
     """A motion-capture sample, taken at ``stamp_ns`` (delivered later by the latency).
@@ -71,6 +70,7 @@ class MocapPose(Message):
         return [p[0], p[1], float(self.theta), v[0], v[1], float(self.angular_velocity)]
 
 
+@message("sensor_msgs/JointState", topics.WHEEL_ENCODER, {"speed": ()})
 @dataclass(frozen=True, slots=True)
 class WheelEncoder(Message):
     """Measured reaction-wheel speed [rad/s]."""
@@ -78,6 +78,8 @@ class WheelEncoder(Message):
     speed: float
 
 
+@message("flatfloor_msgs/StateEstimate", topics.OBSERVER_ESTIMATE,
+         {"x": (7,), "covariance": (7, 7)})
 @dataclass(frozen=True, slots=True)
 class StateEstimate(Message):
     """Estimated state x̂, shape (7,), and its covariance, shape (7, 7)."""
@@ -86,6 +88,8 @@ class StateEstimate(Message):
     covariance: NDArray[np.float64]
 
 
+@message("flatfloor_msgs/Reference", topics.CONTROLLER_REFERENCE,
+         {"x": (7,), "u": ("1+n",)})
 @dataclass(frozen=True, slots=True)
 class ReferenceState(Message):
     """The planned state, shape (7,), and input, shape (1 + n,), at ``stamp_ns``."""
@@ -94,6 +98,7 @@ class ReferenceState(Message):
     u: NDArray[np.float64]
 
 
+@message("flatfloor_msgs/ControlRequest", topics.CONTROLLER_REQUEST, {"u": ("1+n",)})
 @dataclass(frozen=True, slots=True)
 class ControlRequest(Message):
     """Continuous control of the relaxed model u = [τ, f_0 … f_{n-1}] [N m, N …]."""
@@ -101,6 +106,7 @@ class ControlRequest(Message):
     u: NDArray[np.float64]
 
 
+@message("flatfloor_msgs/ThrusterCommand", topics.CMD_THRUSTERS, {"on": ("n",)})
 @dataclass(frozen=True, slots=True)
 class ThrusterCommand(Message):
     """Valve commands, shape (n,), True = open."""
@@ -108,6 +114,7 @@ class ThrusterCommand(Message):
     on: NDArray[np.bool_]
 
 
+@message("flatfloor_msgs/WheelCommand", topics.CMD_WHEEL, {"torque": ()})
 @dataclass(frozen=True, slots=True)
 class WheelCommand(Message):
     """Motor torque on the reaction wheel [N m]."""
@@ -115,6 +122,8 @@ class WheelCommand(Message):
     torque: float
 
 
+@message("flatfloor_msgs/Trajectory", topics.PLANNER_TRAJECTORY,
+         {"t": ("N",), "x": ("N", 7), "u": ("N", "1+n"), "dx": ("N", 7)})
 @dataclass(frozen=True, slots=True)
 class PlannedTrajectory(Message):
     """A planned trajectory's knots: t (N,) [s], x (N, 7), u (N, 1 + n), dx = ẋ (N, 7)."""
@@ -123,3 +132,19 @@ class PlannedTrajectory(Message):
     x: NDArray[np.float64]
     u: NDArray[np.float64]
     dx: NDArray[np.float64]
+
+
+@message("flatfloor_msgs/PlantStats", topics.PLANT_STATS,
+         {"impulse_Ns": (), "valve_open_s": (), "wheel_saturated_s": ()})
+@dataclass(frozen=True, slots=True)
+class PlantStats(Message):
+    """What the simulated actuators delivered from the start of the run to ``stamp_ns`` (the
+    truth, for metrics; a log-only message, no node subscribes to it).
+
+    impulse_Ns : thrust impulse, all thrusters [N s]; valve_open_s : valve-open time summed
+    over the thrusters [s]; wheel_saturated_s : time the wheel spent at its speed limit [s].
+    """
+
+    impulse_Ns: float
+    valve_open_s: float
+    wheel_saturated_s: float

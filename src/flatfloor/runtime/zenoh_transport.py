@@ -35,7 +35,8 @@ from typing import Any
 import numpy as np
 
 from flatfloor.errors import FlatfloorError
-from flatfloor.messages import types as msgs
+from flatfloor.messages.registry import MESSAGES
+from flatfloor.messages.ros import decode, encode, encoder_for
 from flatfloor.messages.types import Message
 from flatfloor.runtime.node import Node, Port
 
@@ -48,15 +49,8 @@ CONTROL_PREFIX = "_flatfloor"
 POLL_S = 50e-6
 """How long a reader sleeps between polls while it waits for a message [s]."""
 
-MESSAGE_TYPES: dict[str, type[Message]] = {
-    cls.__name__: cls
-    for cls in (
-        msgs.PlatformState, msgs.MocapPose, msgs.WheelEncoder, msgs.StateEstimate,
-        msgs.ReferenceState, msgs.ControlRequest, msgs.ThrusterCommand, msgs.WheelCommand,
-        msgs.PlannedTrajectory,
-    )
-}
-"""The message classes that travel between processes, by name."""
+MESSAGE_TYPES: dict[str, type[Message]] = {s.name: s.cls for s in MESSAGES.values()}
+"""Every message class by name, as a port description names it (from the registry)."""
 
 
 class TransportError(FlatfloorError):
@@ -147,23 +141,19 @@ def unpack_json(payload: Any) -> Any:
 
 def encode_message(msg: Message) -> bytes:
     """A message as the CDR bytes of its ROS 2 type (:func:`flatfloor.messages.ros.encode`)."""
-    from flatfloor.messages.ros import encode
-
     return encode(msg)
 
 
 ALTERNATE_TYPES: dict[type[Message], tuple[str, ...]] = {
-    msgs.MocapPose: ("geometry_msgs/PoseStamped",),
-    msgs.PlatformState: ("nav_msgs/Odometry",),
+    s.cls: s.alternates for s in MESSAGES.values() if s.alternates
 }
-"""Standard ROS 2 types also read as a message class (what a real system may publish)."""
+"""Standard ROS 2 types also read as a message class (what a real system may publish; each
+class's declared alternates)."""
 
 
 def decode_message(msg_type: type[Message], data: bytes) -> Message:
     """A message of ``msg_type`` from CDR bytes (:func:`flatfloor.messages.ros.decode`): its
     own ROS 2 type, else one of :data:`ALTERNATE_TYPES`."""
-    from flatfloor.messages.ros import decode
-
     try:
         msg = decode(msg_type, data)
     except Exception:
@@ -180,35 +170,28 @@ def decode_message(msg_type: type[Message], data: bytes) -> Message:
     return msg
 
 
-# field → shape, "n" the thrusters, "N" any length
-_SHAPES: dict[type[Message], dict[str, tuple[int | str, ...]]] = {
-    msgs.PlatformState: {"x": (7,)},
-    msgs.MocapPose: {"position": (2,), "orientation": (4,), "velocity": (2,)},
-    msgs.StateEstimate: {"x": (7,), "covariance": (7, 7)},
-    msgs.ReferenceState: {"x": (7,), "u": ("1+n",)},
-    msgs.ControlRequest: {"u": ("1+n",)},
-    msgs.ThrusterCommand: {"on": ("n",)},
-    msgs.PlannedTrajectory: {"t": ("N",), "x": ("N", 7), "u": ("N", "1+n"), "dx": ("N", 7)},
-}
-
-
 def message_problem(msg: Message, n_thrusters: int | None) -> str | None:
-    """Why ``msg`` does not fit the platform (array shapes), or None if it does."""
-    want = _SHAPES.get(type(msg), {})
+    """Why ``msg`` does not fit the platform, or None if it does: each field must have the
+    shape its class declares (:attr:`~flatfloor.messages.registry.MessageSpec.shapes`), ``n``
+    the platform's thrusters (not checked when ``n_thrusters`` is None) and ``N`` the same
+    length in every field that has it."""
+    spec = MESSAGES.get(type(msg))
+    if spec is None:
+        return None
     rows: int | None = None
-    for name, shape in want.items():
+    for name, shape in spec.shapes.items():
         got = np.shape(getattr(msg, name))
         if len(got) != len(shape):
             return f"{name} has shape {got}"
-        for dim, spec in zip(got, shape, strict=True):
-            if spec == "N":
+        for dim, want in zip(got, shape, strict=True):
+            if want == "N":
                 rows = dim if rows is None else rows
                 if dim != rows:
                     return f"{name} has shape {got}"
-            elif spec == "n" or spec == "1+n":
-                if n_thrusters is not None and dim != n_thrusters + (spec == "1+n"):
+            elif want == "n" or want == "1+n":
+                if n_thrusters is not None and dim != n_thrusters + (want == "1+n"):
                     return f"{name} has shape {got}, the platform has {n_thrusters} thrusters"
-            elif dim != spec:
+            elif dim != want:
                 return f"{name} has shape {got}"
     return None
 
@@ -359,8 +342,6 @@ class TopicWriter:
         stamp_offset_ns: int = 0,
     ) -> None:
         import zenoh
-
-        from flatfloor.messages.ros import encoder_for
 
         self.topic = topic
         self.key = topic_key(topic, namespace)

@@ -9,7 +9,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.config import Config, ThrusterFault
+from flatfloor.messages import topics
 from flatfloor.messages.types import Message, PlatformState, ThrusterCommand, WheelCommand
+from flatfloor.messages.types import PlantStats as PlantStatsMessage
 from flatfloor.model.platform import NX, Platform
 from flatfloor.runtime.node import NS_PER_S, Node, Port, seconds_to_ns
 from flatfloor.sim.actuators import ValveBank
@@ -18,12 +20,28 @@ from flatfloor.sim.kernel import advance, contact_points
 
 
 @dataclass
-class PlantStats:
-    """What the actuators delivered so far (truth, for metrics)."""
+class ActuatorTotals:
+    """What the actuators delivered so far (the truth, for metrics): running sums the plant
+    adds to every step, published as the message :class:`flatfloor.messages.types.PlantStats`
+    by :meth:`message`.
+
+    impulse_Ns : thrust impulse, all thrusters [N s]; valve_open_s : valve-open time summed
+    over the thrusters [s]; wheel_saturated_s : time the wheel spent at its speed limit [s].
+    """
 
     impulse_Ns: float = 0.0
     valve_open_s: float = 0.0
     wheel_saturated_s: float = 0.0
+
+    def message(self, stamp_ns: int) -> PlantStatsMessage:
+        """The sums so far as the ``/plant/stats`` message, valid at ``stamp_ns`` [ns]."""
+        return PlantStatsMessage(stamp_ns, float(self.impulse_Ns), float(self.valve_open_s),
+                                 float(self.wheel_saturated_s))
+
+
+PlantStats = ActuatorTotals
+"""The former name of :class:`ActuatorTotals` (the running sums, not the message
+:class:`flatfloor.messages.types.PlantStats`), kept for the code that builds them by it."""
 
 
 class Plant(Node):
@@ -54,10 +72,10 @@ class Plant(Node):
 
     name = "plant"
     inputs = {
-        "thrusters": Port("/cmd/thrusters", ThrusterCommand, optional=True),
-        "wheel": Port("/cmd/wheel", WheelCommand, optional=True),
+        "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand, optional=True),
+        "wheel": Port(topics.CMD_WHEEL, WheelCommand, optional=True),
     }
-    outputs = {"state": Port("/truth/state", PlatformState)}
+    outputs = {"state": Port(topics.TRUTH_STATE, PlatformState)}
 
     def __init__(
         self,
@@ -124,7 +142,7 @@ class Plant(Node):
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.x = self.x0.copy()
         self.valves.reset()
-        self.stats = PlantStats()
+        self.stats = ActuatorTotals()
         self._profile: object = None
         self._torque = 0.0
         self._open_s = self._impulse = 0.0

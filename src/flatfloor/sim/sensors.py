@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from flatfloor.config import SensorFault, SensorsConfig
+from flatfloor.messages import topics
 from flatfloor.messages.types import Message, MocapPose, PlatformState, WheelEncoder
 from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
 
@@ -38,8 +39,8 @@ class MotionCapture(Node):
     """
 
     name = "mocap"
-    inputs = {"state": Port("/truth/state", PlatformState)}
-    outputs = {"pose": Port("/mocap/pose", MocapPose)}
+    inputs = {"state": Port(topics.TRUTH_STATE, PlatformState)}
+    outputs = {"pose": Port(topics.MOCAP_POSE, MocapPose)}
 
     def __init__(self, cfg: SensorsConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
@@ -170,8 +171,8 @@ class WheelEncoderSensor(Node):
     """
 
     name = "wheel_encoder"
-    inputs = {"state": Port("/truth/state", PlatformState)}
-    outputs = {"speed": Port("/wheel/encoder", WheelEncoder)}
+    inputs = {"state": Port(topics.TRUTH_STATE, PlatformState)}
+    outputs = {"speed": Port(topics.WHEEL_ENCODER, WheelEncoder)}
 
     def __init__(self, cfg: SensorsConfig, rng: np.random.Generator) -> None:
         self.sigma = cfg.sigma_wheel
