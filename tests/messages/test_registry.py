@@ -137,9 +137,8 @@ def test_what_others_use_is_derived_from_the_registry():
 
 
 def test_the_plant_statistics_are_the_one_message():
-    from flatfloor.sim.plant import ActuatorTotals, PlantStats
+    from flatfloor.sim.plant import ActuatorTotals
 
-    assert PlantStats is ActuatorTotals  # the running sums, under their former name too
     totals = ActuatorTotals(impulse_Ns=1.5, valve_open_s=0.25)
     totals.wheel_saturated_s += 2.0
     assert vars(totals) == {"impulse_Ns": 1.5, "valve_open_s": 0.25, "wheel_saturated_s": 2.0}

@@ -109,9 +109,11 @@ class ObserverNode(Node):
     """State estimation from motion capture, wheel encoder and the commands actually sent.
 
     Inputs: ``mocap`` (``/mocap/pose``), ``encoder`` (``/wheel/encoder``), ``thrusters`` and
-    ``wheel`` (``/cmd/*``, the commands sent at the previous tick and held since). Output:
-    ``estimate`` (``/observer/estimate``). A tick without a new motion-capture sample is a
-    prediction-only step.
+    ``wheel`` (``/cmd/*``, the commands sent at the previous tick and held since), and any
+    ``extra_inputs`` (the run's other sensors: each new message on one is handed to the
+    observer's ``measure(port, message)`` before the step, if the observer has that method).
+    Output: ``estimate`` (``/observer/estimate``). A tick without a new motion-capture sample
+    is a prediction-only step.
 
     Parameters
     ----------
@@ -120,6 +122,7 @@ class ObserverNode(Node):
     platform : the controller's model (forces of the thrusters)
     x0 : initial estimate, shape (7,)
     period_ns : node period [ns]
+    extra_inputs : port name → port of further measurements (optional inputs)
     """
 
     name = "observer"
@@ -132,10 +135,19 @@ class ObserverNode(Node):
     outputs = {"estimate": Port(topics.OBSERVER_ESTIMATE, StateEstimate)}
 
     def __init__(
-        self, observer: Observer, platform: Platform, x0: NDArray[np.float64], period_ns: int
+        self, observer: Observer, platform: Platform, x0: NDArray[np.float64], period_ns: int,
+        extra_inputs: Mapping[str, Port] | None = None,
     ) -> None:
         from flatfloor.control.observer import MeasurementSync
 
+        extra = dict(extra_inputs or {})
+        clash = set(extra) & set(type(self).inputs)
+        if clash:
+            raise ValueError(f"observer: extra input {sorted(clash)[0]!r} is a port it has")
+        self.inputs = {**type(self).inputs,
+                       **{k: Port(p.topic, p.type, optional=True) for k, p in extra.items()}}
+        self.extra = tuple(extra)
+        self._measure = getattr(observer, "measure", None) if extra else None
         self.observer = observer
         self.platform = platform
         self.x0 = np.asarray(x0, dtype=float)
@@ -148,6 +160,7 @@ class ObserverNode(Node):
         self.missed = 0
         self.events: list[dict[str, object]] = []
         self._counts = (0, 0)
+        self._seen: dict[str, Message | None] = dict.fromkeys(self.extra)
         return {"estimate": self._estimate(t_ns)}
 
     def warm_up(self, inputs: Mapping[str, Message | None]) -> None:
@@ -188,6 +201,12 @@ class ObserverNode(Node):
         )
         if y is None:
             self.missed += 1
+        if self._measure is not None:
+            for port in self.extra:
+                msg = inputs.get(port)
+                if msg is not None and msg is not self._seen[port] and msg.stamp_ns <= t_ns:
+                    self._seen[port] = msg
+                    self._measure(port, msg)
         self.observer.step(t_ns / NS_PER_S, y, y_time, u)
         counts = (
             int(getattr(self.observer, "rejected", 0)),

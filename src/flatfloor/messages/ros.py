@@ -289,20 +289,27 @@ _TO_ROS: dict[type[Message], Callable[[Any], dict[str, Any]]] = {
 }
 
 
+def _to_ros_of(msg_type: type[Message]) -> Callable[[Any], dict[str, Any]]:
+    """How a class's messages become their ROS 2 fields: the table above, or the class's own
+    ``to_ros(self)`` (a message defined with its mapping, e.g. a sensor's)."""
+    fields = _TO_ROS.get(msg_type)
+    if fields is None:
+        fields = getattr(msg_type, "to_ros", None)
+    if fields is None:
+        raise KeyError(f"{msg_type.__name__} has no ROS 2 type")
+    return fields
+
+
 def to_ros(msg: Message) -> dict[str, Any]:
     """The message as the nested dict of its ROS 2 type's fields (what :func:`encode`
     writes), e.g. for JSON, a ROS 2 bridge or to compare with another decoder."""
-    try:
-        fields = _TO_ROS[type(msg)]
-    except KeyError:
-        raise KeyError(f"{type(msg).__name__} has no ROS 2 type") from None
-    return fields(msg)
+    return _to_ros_of(type(msg))(msg)
 
 
 @cache
 def encoder_for(msg_type: type[Message]) -> Callable[[Message], bytes]:
     """The encode function of one message class (skips the dispatch of :func:`encode`)."""
-    fields = _TO_ROS[msg_type]
+    fields = _to_ros_of(msg_type)
     serialize = _serializer(ros_type(msg_type))
     return lambda msg: serialize(fields(msg))
 
@@ -482,7 +489,7 @@ _FROM_ALTERNATE: dict[str, Callable[[Any], Message]] = {
 """How the alternates the message classes declare are read."""
 
 _READERS: dict[str, Callable[[Any], Message]] = {
-    **{s.ros_type: _FROM_ROS[s.cls] for s in MESSAGES.values()},
+    **{s.ros_type: _FROM_ROS.get(s.cls) or s.cls.from_ros for s in MESSAGES.values()},
     **{alt: _FROM_ALTERNATE[alt] for s in MESSAGES.values() for alt in s.alternates},
 }
 """ROS 2 type → its fields (as mcap_ros2 decodes them) → a flatfloor message."""

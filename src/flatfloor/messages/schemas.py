@@ -38,12 +38,19 @@ STANDARD_DEFINITIONS: dict[str, str] = {
     ),
     "nav_msgs/Path": "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n",
     "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+    "sensor_msgs/Imu": (
+        "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\n"
+        "float64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\n"
+        "float64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n"
+        "float64[9] linear_acceleration_covariance\n"
+    ),
     "sensor_msgs/JointState": (
         "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
         "float64[] effort\n"
     ),
 }
-"""The standard ROS 2 definitions our messages use (field lists as in ROS 2 Humble/Jazzy)."""
+"""The standard ROS 2 definitions our messages use, and the standard sensor types a
+platform's own messages may be (field lists as in ROS 2 Humble/Jazzy)."""
 
 OWN_PACKAGE = "flatfloor_msgs"
 """The ROS 2 package of our own types (the ``.msg`` files in ``flatfloor/msg/``)."""

@@ -10,7 +10,7 @@ the recorder and the plant.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from flatfloor.control.nodes import ControllerNode, ModulatorNode, ObserverNode,
 from flatfloor.control.roles import RoleClasses
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.running.description import RunDescription
-from flatfloor.runtime.node import Node
+from flatfloor.runtime.node import Node, Port
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.plant import Plant
 from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
@@ -64,7 +64,8 @@ def _wheel_encoder(c: BuildContext) -> Node:
 def _observer(c: BuildContext) -> Node:
     d = c.desc
     observer = c.roles().make_observer(d.model, d.period_s, d.cfg.sensors, d.cfg.observer)
-    return ObserverNode(observer, d.model, c.start(), d.period_ns)
+    extra = {s.name: s.observed for s in NODES if s.observed is not None and s.enabled(d)}
+    return ObserverNode(observer, d.model, c.start(), d.period_ns, extra)
 
 
 def _planner(c: BuildContext) -> Node:
@@ -109,25 +110,57 @@ def _plant(c: BuildContext) -> Node:
 
 NodeFactory = Callable[[BuildContext], Node]
 
-NODES: dict[str, tuple[NodeFactory, bool]] = {
-    "mocap": (_mocap, False),
-    "wheel_encoder": (_wheel_encoder, False),
-    "observer": (_observer, True),
-    "planner": (_planner, True),
-    "controller": (_controller, True),
-    "modulator": (_modulator, True),
-    "recorder": (_recorder, False),
-    "plant": (_plant, False),
-}
-"""Node name → (its factory, whether only a tracking run has it), in stepping order."""
 
-SIMULATOR_NODES = ("mocap", "wheel_encoder", "recorder", "plant")
-"""The nodes of the Zenoh runtime's simulator process (the truth and what observes it)."""
+def _always(desc: RunDescription) -> bool:
+    return True
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One kind of node a run may have.
+
+    Attributes
+    ----------
+    name : the node's name (and its port name at the observer, if ``observed``)
+    build : makes the node from the run's :class:`BuildContext`
+    tracker : only a tracking run has it (it plays a role of the tracker)
+    enabled : whether a run of this description has it (e.g. a sensor its config turns on)
+    observed : the port the observer subscribes to (optional input): a measurement for the
+        observer's ``measure(name, message)``
+    """
+
+    name: str
+    build: NodeFactory
+    tracker: bool = False
+    enabled: Callable[[RunDescription], bool] = field(default=_always)
+    observed: Port | None = None
+
+
+NODES: tuple[NodeSpec, ...] = (
+    NodeSpec("mocap", _mocap),
+    NodeSpec("wheel_encoder", _wheel_encoder),
+    NodeSpec("observer", _observer, tracker=True),
+    NodeSpec("planner", _planner, tracker=True),
+    NodeSpec("controller", _controller, tracker=True),
+    NodeSpec("modulator", _modulator, tracker=True),
+    NodeSpec("recorder", _recorder),
+    NodeSpec("plant", _plant),
+)
+"""What a run is made of, in stepping order: the sensors, the tracker, the recorder, the
+plant (which steps last: it advances the truth with the tick's commands)."""
 
 
 def node_names(desc: RunDescription) -> tuple[str, ...]:
     """The nodes of a run of ``desc``, in stepping order."""
-    return tuple(n for n, (_, tracker) in NODES.items() if desc.tracking or not tracker)
+    return tuple(s.name for s in NODES
+                 if (desc.tracking or not s.tracker) and s.enabled(desc))
+
+
+def simulator_node_names(desc: RunDescription) -> tuple[str, ...]:
+    """The nodes of the Zenoh runtime's simulator process: all but the tracker's (the truth,
+    the sensors and what records them)."""
+    tracker = {s.name for s in NODES if s.tracker}
+    return tuple(n for n in node_names(desc) if n not in tracker)
 
 
 def build_nodes(
@@ -149,4 +182,5 @@ def build_nodes(
     mocap_rng, wheel_rng = sensor_rngs(desc.cfg.seed)
     ctx = BuildContext(desc, trajectory, floor, stream,
                        {"mocap": mocap_rng, "wheel_encoder": wheel_rng})
-    return {name: NODES[name][0](ctx) for name in names}
+    build = {s.name: s.build for s in NODES}
+    return {name: build[name](ctx) for name in names}

@@ -11,6 +11,7 @@ from flatfloor.analysis.recorder import RunStream
 from flatfloor.analysis.result import SimResult
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.running.description import RunDescription
+from flatfloor.sim.plant import ActuatorTotals
 
 
 @dataclass
@@ -56,7 +57,7 @@ def run_events(events: Iterable[dict[str, object]], gap_s: float = 1.0
 def run_outcome(
     desc: RunDescription,
     result: SimResult,
-    plant_stats: Any,
+    plant_stats: ActuatorTotals,
     *,
     wall_time_s: float,
     plan_time_s: float,

@@ -65,7 +65,7 @@ from flatfloor.runtime.zenoh_transport import (
     unpack_json,
     unpack_tick_record,
 )
-from flatfloor.sim.plant import PlantStats
+from flatfloor.sim.plant import ActuatorTotals
 
 if TYPE_CHECKING:
     from flatfloor.running.inproc import TickHook
@@ -112,35 +112,24 @@ def _child_command(role: str, scenario: str, config: Path, endpoint: str, run_di
     return [*cmd, "--stream"] if stream and role == "simulator" else cmd
 
 
-class _MirrorPlant:
-    name = "plant"
-
-    def __init__(self) -> None:
-        self.stats = PlantStats()
-
-
 class ExecutorMirror:
     """What an ``on_tick`` hook sees of the simulator's executor in another process: its
-    topics (each message object kept until the topic gets a new one), its clock, and a
-    ``plant`` node with the actuator statistics."""
+    topics (each message object kept until the topic gets a new one) and its clock."""
 
     def __init__(self, base_period_ns: int) -> None:
         self.topics: dict[str, Message | None] = {}
         self.t_ns = 0
         self.base_period_ns = base_period_ns
-        self._plant = _MirrorPlant()
-        self.nodes: list[Any] = [self._plant]
 
     def apply(self, record: bytes) -> int:
         """Take in one tick record; return the time of the tick it holds [ns]."""
-        t_ns, clock_ns, stats, topics = unpack_tick_record(record)
+        t_ns, clock_ns, topics = unpack_tick_record(record)
         for topic, data in topics.items():
             try:
                 self.topics[topic] = decode(topic, data)
             except Exception:  # a topic the log cannot read: leave it out
                 continue
         self.t_ns = clock_ns
-        self._plant.stats = PlantStats(*stats)
         return t_ns
 
 
@@ -224,7 +213,7 @@ def _load_outcome(desc: RunDescription, run_dir: Path, wall0: float
                        arrays["u"])
     traj = Trajectory(arrays["traj_t"], arrays["traj_x"], arrays["traj_u"], arrays["traj_dx"])
     outcome = run_outcome(
-        desc, result, PlantStats(**info["plant_stats"]),
+        desc, result, ActuatorTotals(**info["plant_stats"]),
         wall_time_s=time.perf_counter() - wall0, plan_time_s=float(info["plan_time_s"]),
         trajectory=traj, mocap_dropped=int(info["mocap_dropped"]), events=info["events"],
     )

@@ -42,7 +42,7 @@ from flatfloor.control.nodes import message_trajectory, trajectory_message
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.messages.types import Message, PlannedTrajectory
 from flatfloor.running.description import RunDescription
-from flatfloor.running.nodes import SIMULATOR_NODES, build_nodes, node_names
+from flatfloor.running.nodes import build_nodes, node_names, simulator_node_names
 from flatfloor.running.outcome import run_events
 from flatfloor.running.planning import plan_mission
 from flatfloor.runtime.node import NS_PER_S, Executor, Node
@@ -291,7 +291,7 @@ def run_simulator_lockstep(
     floor = load_floor(desc.cfg.floor)
     traj_msg, plan_time = fetch_trajectory(session, namespace, rt.startup_timeout)
     traj = _start_state(None, traj_msg)
-    local = build_nodes(desc, trajectory=traj, floor=floor, only=SIMULATOR_NODES)
+    local = build_nodes(desc, trajectory=traj, floor=floor, only=simulator_node_names(desc))
     plant, mocap, recorder = local["plant"], local["mocap"], local["recorder"]
     assert isinstance(plant, Plant) and isinstance(mocap, MotionCapture)
     assert isinstance(recorder, Recorder)
@@ -346,9 +346,7 @@ def run_simulator_lockstep(
             src = writers.get(topic)
             data = src.last_payload if src is not None else readers[topic].latest_payload
             changed[topic] = data if data is not None else encode_message(msg)
-        st = plant.stats
-        stats = (st.impulse_Ns, st.valve_open_s, st.wheel_saturated_s)
-        ticks_pub.put(pack_tick_record(t_ns, ex.t_ns, stats, changed))
+        ticks_pub.put(pack_tick_record(t_ns, ex.t_ns, changed))
     _status(session, namespace, state="running", pid=os.getpid())
     wall0 = time.monotonic()
     try:
@@ -438,7 +436,7 @@ def run_simulator_wallclock(
         traj = _start_state(initial_state, None)
     local = build_nodes(
         desc, trajectory=traj, floor=load_floor(desc.cfg.floor),
-        only=("mocap", "wheel_encoder", "plant"),
+        only=tuple(n for n in simulator_node_names(desc) if n != "recorder"),
     )
     # the plant steps last, as in the lock-step order
     host = NodeHost(session, list(local.values()), namespace=namespace, lockstep=False,

@@ -370,29 +370,24 @@ class TopicWriter:
 
 # ----------------------------------------------------------------------------- tick records
 
-_RECORD_HEAD = struct.Struct("<qq3dH")
+_RECORD_HEAD = struct.Struct("<qqH")
 _LEN16 = struct.Struct("<H")
 _LEN32 = struct.Struct("<I")
 
 
-def pack_tick_record(
-    t_ns: int, clock_ns: int, stats: tuple[float, float, float], topics: Mapping[str, bytes]
-) -> bytes:
+def pack_tick_record(t_ns: int, clock_ns: int, topics: Mapping[str, bytes]) -> bytes:
     """One tick of a run for an observer elsewhere (the supervisor's log): the tick's time,
-    the executor's clock after it, the plant's statistics and the CDR bytes of every topic
-    whose message changed."""
-    parts = [_RECORD_HEAD.pack(t_ns, clock_ns, *stats, len(topics))]
+    the executor's clock after it and the CDR bytes of every topic whose message changed."""
+    parts = [_RECORD_HEAD.pack(t_ns, clock_ns, len(topics))]
     for topic, data in topics.items():
         name = topic.encode()
         parts += [_LEN16.pack(len(name)), name, _LEN32.pack(len(data)), data]
     return b"".join(parts)
 
 
-def unpack_tick_record(
-    data: bytes,
-) -> tuple[int, int, tuple[float, float, float], dict[str, bytes]]:
+def unpack_tick_record(data: bytes) -> tuple[int, int, dict[str, bytes]]:
     """The inverse of :func:`pack_tick_record`."""
-    t_ns, clock_ns, a, b, c, n = _RECORD_HEAD.unpack_from(data, 0)
+    t_ns, clock_ns, n = _RECORD_HEAD.unpack_from(data, 0)
     pos = _RECORD_HEAD.size
     topics: dict[str, bytes] = {}
     for _ in range(n):
@@ -404,7 +399,7 @@ def unpack_tick_record(
         pos += _LEN32.size
         topics[name] = data[pos : pos + m]
         pos += m
-    return t_ns, clock_ns, (a, b, c), topics
+    return t_ns, clock_ns, topics
 
 
 # ----------------------------------------------------------------------------- node hosting

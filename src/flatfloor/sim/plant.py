@@ -39,10 +39,6 @@ class ActuatorTotals:
                                  float(self.wheel_saturated_s))
 
 
-PlantStats = ActuatorTotals
-"""The former name of :class:`ActuatorTotals` (the running sums, not the message
-:class:`flatfloor.messages.types.PlantStats`), kept for the code that builds them by it."""
-
 
 class Plant(Node):
     """Truth plant: RK4 at ``dt`` with the last commands held between ticks.
@@ -67,6 +63,8 @@ class Plant(Node):
     area : usable floor (X, Y) [m]; when the platform's edge leaves it, ``left_floor`` is set
         and the event logged (the executor then stops the run)
 
+    Outputs: ``state`` (the truth at the end of each period) and ``stats`` (the actuators'
+    running totals, :class:`~flatfloor.messages.types.PlantStats`, on ``/plant/stats``).
     What happened (faults, wheel saturation, leaving the floor) is logged in ``events``.
     """
 
@@ -75,7 +73,10 @@ class Plant(Node):
         "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand, optional=True),
         "wheel": Port(topics.CMD_WHEEL, WheelCommand, optional=True),
     }
-    outputs = {"state": Port(topics.TRUTH_STATE, PlatformState)}
+    outputs = {
+        "state": Port(topics.TRUTH_STATE, PlatformState),
+        "stats": Port(topics.PLANT_STATS, PlantStatsMessage),
+    }
 
     def __init__(
         self,
@@ -154,7 +155,7 @@ class Plant(Node):
             self._log(t_ns, f"thruster {i} failed (from the start)")
         for i in np.flatnonzero(self.valves.stuck_open):
             self._log(t_ns, f"thruster {i} stuck open (from the start)")
-        return {"state": PlatformState(t_ns, self.x.copy())}
+        return {"state": PlatformState(t_ns, self.x.copy()), "stats": self.stats.message(t_ns)}
 
     def _log(self, t_ns: int, what: str) -> None:
         self.events.append({"t": t_ns / NS_PER_S, "source": self.name, "event": what})
@@ -212,4 +213,4 @@ class Plant(Node):
         t_end = t_ns + self.period_ns
         if self.area is not None and not self.left_floor:
             self._check_floor(t_end)
-        return {"state": PlatformState(t_end, self.x.copy())}
+        return {"state": PlatformState(t_end, self.x.copy()), "stats": stats.message(t_end)}
