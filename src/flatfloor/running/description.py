@@ -35,8 +35,8 @@ class RunDescription:
     duration_s : the run's length [s]
     metrics_span_s : the span the tracking errors are taken over [s]
     period_ns : the controller's period [ns] (observer, controller, modulator, recorder)
-    plant_period_ns : the plant's period [ns]: the finest of the controller's and the motion
-        capture's
+    plant_period_ns : the plant's period [ns]: the finest common tick of the controller and
+        every sensor (:func:`sensor_periods`), so each sensor samples a fresh truth
     model : the controller's platform model
     roles : the implementation of each role (``controller.type`` …); None for free motion
     """
@@ -71,6 +71,18 @@ class RunDescription:
     def n_samples(self) -> int:
         """Samples the recorder takes at most (one per controller period, both ends)."""
         return self.duration_ns // self.period_ns + 1
+
+
+def sensor_periods(cfg: Config) -> list[int]:
+    """The sampling periods [ns] of the run's sensors: the motion capture (``sensors.rate``,
+    also the wheel encoder's) and every enabled sensor sub-section of ``sensors:`` (one with
+    ``enabled`` and ``rate`` keys)."""
+    periods = [period_from_rate(cfg.sensors.rate)]
+    for name in type(cfg.sensors).model_fields:
+        section = getattr(cfg.sensors, name)
+        if getattr(section, "enabled", False) is True and hasattr(section, "rate"):
+            periods.append(period_from_rate(section.rate))
+    return periods
 
 
 def check_start_on_floor(cfg: Config, model: Platform) -> None:
@@ -112,7 +124,7 @@ def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True
         duration_s=sc.duration(cfg),
         metrics_span_s=sc.metrics_span(cfg),
         period_ns=period,
-        plant_period_ns=math.gcd(period, period_from_rate(cfg.sensors.rate)),
+        plant_period_ns=math.gcd(period, *sensor_periods(cfg)),
         model=model,
         roles=resolve_roles(cfg, check=check_roles) if mission is not None else None,
     )

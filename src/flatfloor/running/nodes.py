@@ -33,7 +33,7 @@ class BuildContext:
     ``trajectory`` (the plan) is needed by the planner, the observer (its initial estimate)
     and the plant (its start); ``floor`` by the plant; ``stream`` (where the recorder's
     samples go; default: all kept in memory) by the recorder; ``rngs`` are the sensors'
-    generators, one per sensor, from the run's seed."""
+    generators, one per node that draws (see :attr:`NodeSpec.stream`), from the run's seed."""
 
     desc: RunDescription
     trajectory: Trajectory | None
@@ -127,6 +127,9 @@ class NodeSpec:
     enabled : whether a run of this description has it (e.g. a sensor its config turns on)
     observed : the port the observer subscribes to (optional input): a measurement for the
         observer's ``measure(name, message)``
+    stream : which child of the run's seed (``SeedSequence(seed).spawn``) the node's random
+        generator is; each node that draws has its own, fixed, so adding a sensor changes no
+        other sensor's numbers
     """
 
     name: str
@@ -134,11 +137,12 @@ class NodeSpec:
     tracker: bool = False
     enabled: Callable[[RunDescription], bool] = field(default=_always)
     observed: Port | None = None
+    stream: int | None = None
 
 
 NODES: tuple[NodeSpec, ...] = (
-    NodeSpec("mocap", _mocap),
-    NodeSpec("wheel_encoder", _wheel_encoder),
+    NodeSpec("mocap", _mocap, stream=0),
+    NodeSpec("wheel_encoder", _wheel_encoder, stream=1),
     NodeSpec("observer", _observer, tracker=True),
     NodeSpec("planner", _planner, tracker=True),
     NodeSpec("controller", _controller, tracker=True),
@@ -179,8 +183,9 @@ def build_nodes(
         if unknown:
             raise ValueError(f"no node named {sorted(unknown)[0]!r} in a {desc.name} run")
         names = tuple(n for n in names if n in only)
-    mocap_rng, wheel_rng = sensor_rngs(desc.cfg.seed)
+    streams = {s.name: s.stream for s in NODES if s.stream is not None}
+    rngs = sensor_rngs(desc.cfg.seed, max(streams.values()) + 1)
     ctx = BuildContext(desc, trajectory, floor, stream,
-                       {"mocap": mocap_rng, "wheel_encoder": wheel_rng})
+                       {name: rngs[k] for name, k in streams.items()})
     build = {s.name: s.build for s in NODES}
     return {name: build[name](ctx) for name in names}
