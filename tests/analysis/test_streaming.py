@@ -201,45 +201,21 @@ SPECIAL_FLOATS = [
 ]
 
 
-def test_compiled_csv_is_python_repr() -> None:
-    """The compiled formatter writes the bytes of ``repr``: special values, powers of two
-    and ten and their neighbours, integers, random bit patterns (subnormals included)."""
-    from flatfloor.io.floatrepr import csv_text
+def test_timeseries_values_are_python_repr(tmp_path) -> None:
+    """Each value of ``timeseries.csv`` is written as ``repr`` writes it (special values,
+    subnormals, both notations) and reads back bit for bit (a NaN as a NaN)."""
+    from flatfloor.io.outputs import csv_rows, timeseries_table
 
-    rng = np.random.default_rng(11)
-    p2 = np.ldexp(1.0, np.arange(-1074, 1024))
-    p10 = np.array([float(f"1e{k}") for k in range(-323, 309)])
-    values = np.concatenate([
-        SPECIAL_FLOATS, p2, -p2, np.ldexp(3.0, np.arange(-1074, 1022)), p10,
-        np.nextafter(p2, 0), np.nextafter(p2, np.inf), np.nextafter(p10, 0),
-        np.nextafter(p10, np.inf), np.arange(0, 3000.0), np.arange(3000) / 10,
-        rng.integers(0, 2**63, 200_000, dtype=np.int64).view(np.float64),
-        (rng.integers(0, 2**63, 50_000, dtype=np.int64) | np.int64(-2**63)).view(np.float64),
-        rng.integers(0, 2**52, 50_000, dtype=np.int64).view(np.float64),
-        rng.standard_normal(50_000) * 10.0 ** rng.integers(-30, 30, 50_000),
-    ])
-    values = values[: len(values) // 7 * 7].reshape(-1, 7)
-    assert csv_text(values) == _python_csv(values)
-    assert csv_text(np.zeros((0, 3))) == ""
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=40))
-def test_compiled_csv_is_python_repr_of_any_floats(values: list[float]) -> None:
-    from flatfloor.io.floatrepr import csv_text
-
-    table = np.array(values, dtype=float).reshape(1, -1)
-    assert csv_text(table) == _python_csv(table)
-    assert csv_text(table.T) == _python_csv(table.T)
-
-
-def test_timeseries_is_the_same_with_and_without_the_compiler(tmp_path, monkeypatch) -> None:
-    import flatfloor.io.outputs as outputs
-
-    r = random_result(1200)
-    r.x[5, 2] = -0.0
-    monkeypatch.setattr(outputs, "_compiler_loaded", lambda: True)
-    write_timeseries(tmp_path / "compiled.csv", r)
-    monkeypatch.setattr(outputs, "_compiler_loaded", lambda: False)
-    write_timeseries(tmp_path / "python.csv", r)
-    assert (tmp_path / "compiled.csv").read_bytes() == (tmp_path / "python.csv").read_bytes()
+    r = random_result(len(SPECIAL_FLOATS))
+    r.x[:, 2] = SPECIAL_FLOATS
+    r.y[:, 0] = -np.asarray(SPECIAL_FLOATS)
+    write_timeseries(tmp_path / "ts.csv", r)
+    header, rows = (tmp_path / "ts.csv").read_text().split("\n", 1)
+    assert rows == _python_csv(timeseries_table(r)) == csv_rows(timeseries_table(r))
+    back = read_timeseries(tmp_path / "ts.csv")
+    for got, want in ((back["theta"], r.x[:, 2]), (back["meas_x"], r.y[:, 0])):
+        number = ~np.isnan(want)
+        assert np.isnan(got[~number]).all()
+        assert got[number].tobytes() == want[number].tobytes()
+    assert csv_rows(np.zeros((0, 3))) == ""
+    assert csv_rows(np.zeros((2, 0))) == "\n\n"

@@ -213,6 +213,33 @@ def test_a_crash_keeps_the_chunks_written_so_far(tmp_path):
     log.close()
 
 
+def test_a_due_flush_writes_the_chunk_in_progress(tmp_path, monkeypatch):
+    """A log being written is readable up to its last flush (``maybe_flush`` writes the
+    chunk in progress once :data:`FLUSH_INTERVAL_S` has passed), and logging goes on."""
+    import flatfloor.io.mcap_log as mcap_log
+
+    path = tmp_path / "live.mcap"
+    copy = tmp_path / "copy.mcap"
+    log = McapLog(path)
+    for k in range(10):
+        log.write_message("/cmd/wheel", WheelCommand(k * 1000, float(k)))
+    log.maybe_flush()  # not due: the messages stay in the chunk
+    copy.write_bytes(path.read_bytes())
+    with pytest.raises(LogError):
+        read_log(copy)
+    monkeypatch.setattr(mcap_log, "FLUSH_INTERVAL_S", 0.0)
+    log.maybe_flush()
+    copy.write_bytes(path.read_bytes())
+    got = read_log(copy)
+    assert not got.complete
+    assert [m.torque for m in got.topics["/cmd/wheel"].messages] == list(range(10))
+    log.write_message("/cmd/wheel", WheelCommand(10_000, 10.0))
+    log.close()
+    got = read_log(path)
+    assert got.complete and len(got.topics["/cmd/wheel"].messages) == 11
+    assert log.counts() == {"/cmd/wheel": ("flatfloor_msgs/WheelCommand", 11)}
+
+
 def test_writer_functions_and_write_make_the_same_log(tmp_path):
     """A topic's ``writer()`` (the run's per-message path) and ``write()`` number, index and
     count the messages alike, across chunks: the independent reader sees the same records

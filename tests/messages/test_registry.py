@@ -36,7 +36,7 @@ def _message_classes() -> list[type]:
 
 def test_every_message_class_has_exactly_one_spec():
     classes = _message_classes()
-    assert set(MESSAGES) == set(classes) and len(MESSAGES) == len(classes) == 10
+    assert set(MESSAGES) == set(classes) and len(MESSAGES) == len(classes) >= 10
     for cls in classes:
         spec = spec_of(cls)
         assert isinstance(spec, MessageSpec) and spec.cls is cls

@@ -13,10 +13,10 @@ A log holds every topic of a run as CDR messages with ``ros2msg`` schemas (the t
     ``duration_s`` (the metrics' planned duration), ``wall_time_s``, ``plan_time_s``, ``status``.
 
 The file opens in Foxglove, PlotJuggler and ``ros2 bag`` (``flatfloor_msgs`` from
-``flatfloor/msg/``). Messages go into zstd-compressed chunks of ``chunk_size`` bytes, and each
-finished chunk is written straight to the file (unbuffered; compressed and written by a thread
-while the run goes on, at most two chunks behind), so a run that crashes leaves a log that
-holds everything up to its last chunks.
+``flatfloor/msg/``). The file is written by the ``mcap`` package's writer: messages go into
+zstd-compressed chunks of ``chunk_size`` bytes, and each finished chunk is written straight to
+the file (unbuffered; the chunk in progress too, after :data:`FLUSH_INTERVAL_S` of wall time),
+so a run that crashes leaves a log that holds everything up to its last chunk.
 
 Timestamps: a message's log time is when it was published on the executor's clock (a
 motion-capture sample: when it was delivered; its ``header.stamp`` is when it was taken);
@@ -27,12 +27,8 @@ from __future__ import annotations
 
 import json
 import platform as _platform
-import queue
-import struct
 import sys
-import threading
 import time
-import zlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,21 +36,27 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from flatfloor._version import __version__
 from flatfloor.errors import FlatfloorError
 from flatfloor.messages import ros as rt
-from flatfloor.messages.types import Message, PlatformState, ReferenceState
+from flatfloor.messages.registry import MESSAGES
+from flatfloor.messages.schemas import normalise_type
+from flatfloor.messages.topics import (
+    CONTROLLER_REFERENCE,
+    PLANNER_PATH,
+    PLANNER_TRAJECTORY,
+    PLANT_STATS,
+    TF,
+    TRUTH_STATE,
+)
+from flatfloor.messages.types import Message, PlantStats, PlatformState, ReferenceState
 
 if TYPE_CHECKING:
     from flatfloor.analysis.result import SimResult
     from flatfloor.runtime.node import Executor
 
 PROFILE = "ros2"
-TF_TOPIC = "/tf"
-PATH_TOPIC = "/planner/path"
-STATS_TOPIC = "/plant/stats"
 DEFAULT_CHUNK_SIZE = 256 * 1024
-ZSTD_LEVEL = 1
-"""zstd level of the chunks."""
 FLUSH_INTERVAL_S = 1.0
 """A chunk in progress is also written out after this much wall time (slow, live runs)."""
 
@@ -67,9 +69,7 @@ def versions() -> dict[str, str]:
     """Versions of what made a run: flatfloor, python, numpy, scipy, casadi, mcap."""
     from importlib import metadata
 
-    import flatfloor
-
-    out = {"flatfloor": flatfloor.__version__, "python": _platform.python_version()}
+    out = {"flatfloor": __version__, "python": _platform.python_version()}
     for dist in ("numpy", "scipy", "casadi", "mcap"):
         try:
             out[dist] = metadata.version(dist)
@@ -87,333 +87,59 @@ class Sink(Protocol):
               publish_time_ns: int) -> None: ...
 
 
-_MAGIC = b"\x89MCAP0\r\n"
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
-_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX = 0x06, 0x07, 0x08
-_OP_STATISTICS, _OP_METADATA, _OP_METADATA_INDEX = 0x0B, 0x0C, 0x0D
-_OP_SUMMARY_OFFSET, _OP_DATA_END = 0x0E, 0x0F
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
+class _Unbuffered:
+    """The log file as the ``mcap`` writer's output: every write reaches the OS at once (the
+    writer puts a buffer in front of a raw file, which would hold back small chunks)."""
 
-
-def _s(text: str | bytes) -> bytes:
-    """An MCAP string (uint32 length prefix, UTF-8)."""
-    b = text.encode() if isinstance(text, str) else text
-    return struct.pack("<I", len(b)) + b
-
-
-def _map(items: Mapping[str, str]) -> bytes:
-    body = b"".join(_s(k) + _s(v) for k, v in items.items())
-    return struct.pack("<I", len(body)) + body
-
-
-def _record(op: int, body: bytes) -> bytes:
-    return struct.pack("<BQ", op, len(body)) + body
-
-
-class McapWriter:
-    """A lean, streaming MCAP writer (the MCAP format, version 0; our own code).
-
-    Messages go into chunks (zstd or uncompressed) with their message indexes; schema and
-    channel records go into the chunk where they are first used and are repeated in the
-    summary, with statistics, chunk and metadata indexes and summary offsets, as the
-    ``mcap`` library's writer does, at about a fifth of its cost per message (so that logging
-    does not slow a run). Each finished chunk is written with one ``write`` call.
-
-    Parameters
-    ----------
-    file : a binary file opened for writing (positioned at 0)
-    chunk_size : uncompressed bytes per chunk
-    compression : "zstd" or "" (none)
-    profile, library : the header's fields
-    background : compress and write finished chunks in a thread (zstd and the CRC release
-        the GIL: a run's loop goes on meanwhile); at most one chunk waits while another is
-        written, and metadata, :meth:`drain` and :meth:`finish` wait for both
-    """
-
-    def __init__(self, file: Any, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = "zstd", profile: str = PROFILE, library: str = "",
-                 background: bool = False) -> None:
+    def __init__(self, file: Any) -> None:
         self._f = file
-        self.background = background
-        self._jobs: queue.Queue[tuple[bytes, int, int, list[tuple[int, list[int]]]] | None]
-        self._jobs = queue.Queue(maxsize=1)
-        self._thread: threading.Thread | None = None
-        self._error: BaseException | None = None
-        self.chunk_size = int(chunk_size)
-        self.compression = compression
-        if compression == "zstd":
-            import zstandard
-
-            # level 1: twice as fast as the default 3 on a run's chunks, and as small
-            self._compress: Callable[[bytes], bytes] | None = zstandard.ZstdCompressor(
-                level=ZSTD_LEVEL).compress
-        elif compression == "":
-            self._compress = None
-        else:
-            raise ValueError(f"unsupported MCAP compression {compression!r}")
         self._pos = 0
-        self._schemas: dict[int, bytes] = {}
-        self._channels: dict[int, bytes] = {}
-        self._pending: list[bytes] = []  # schema/channel records for the next chunk
-        # The chunk in progress and each channel's message index in it ([log time, offset,
-        # …]): kept and emptied in place by flush(), so that a channel's adder holds them.
-        self._chunk = bytearray()
-        self._index: dict[int, list[int]] = {}
-        self._in_chunk: list[int] = []  # channels with messages in the chunk, first use order
-        self._chunk_indexes: list[bytes] = []
-        self._metadata_indexes: list[bytes] = []
-        self._counts: dict[int, int] = {}
-        self._message_count = 0
-        self._start_time: int | None = None
-        self._end_time = 0
-        self._write(_MAGIC + _record(_OP_HEADER, _s(profile) + _s(library)))
 
-    def _write(self, data: bytes | bytearray) -> None:
+    def write(self, data: bytes) -> int:
         view = memoryview(data)
         while view:
-            n = self._f.write(view)
-            view = view[n:]
+            view = view[self._f.write(view):]
         self._pos += len(data)
+        return len(data)
 
-    def register_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
-        rec = _record(_OP_SCHEMA, struct.pack("<H", schema_id) + _s(name) + _s(encoding)
-                      + struct.pack("<I", len(data)) + data)
-        self._schemas[schema_id] = rec
-        self._pending.append(rec)
-
-    def register_channel(self, channel_id: int, schema_id: int, topic: str,
-                         message_encoding: str, metadata: Mapping[str, str] | None = None
-                         ) -> None:
-        rec = _record(_OP_CHANNEL, struct.pack("<HH", channel_id, schema_id) + _s(topic)
-                      + _s(message_encoding) + _map(metadata or {}))
-        self._channels[channel_id] = rec
-        self._pending.append(rec)
-        self._counts[channel_id] = 0
-        self._index[channel_id] = []
-
-    def _take_pending(self) -> None:
-        """Put the schema and channel records registered since into the chunk."""
-        for rec in self._pending:
-            self._chunk += rec
-        self._pending.clear()
-
-    def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int,
-                    data: bytes) -> None:
-        """Add one message of a registered channel to the chunk in progress."""
-        if self._pending:
-            self._take_pending()
-        chunk = self._chunk
-        idx = self._index[channel_id]
-        if not idx:
-            self._in_chunk.append(channel_id)
-        idx += (log_time, len(chunk))
-        chunk += _MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + len(data), channel_id, sequence,
-                                    log_time, publish_time)
-        chunk += data
-        if len(chunk) >= self.chunk_size:
-            self.flush()
-
-    def channel_adder(self, channel_id: int, first_sequence: int = 0
-                      ) -> Callable[[bytes, int, int], None]:
-        """``add(data, log_time, publish_time)``: :meth:`add_message` for one registered
-        channel, numbering its messages from ``first_sequence`` (the per-message path of a
-        run's log: the channel's index, the chunk and the header's struct are bound once)."""
-        chunk = self._chunk
-        idx = self._index[channel_id]
-        in_chunk = self._in_chunk
-        pending = self._pending
-        take_pending = self._take_pending
-        head = _MESSAGE_HEAD.pack
-        chunk_size = self.chunk_size
-        flush = self.flush
-        seq = first_sequence
-
-        def add(data: bytes, log_time: int, publish_time: int) -> None:
-            nonlocal seq, chunk, idx
-            if pending:
-                take_pending()
-            if not idx:
-                in_chunk.append(channel_id)
-            idx += (log_time, len(chunk))
-            chunk += head(_OP_MESSAGE, 22 + len(data), channel_id, seq, log_time,
-                          publish_time)
-            chunk += data
-            seq += 1
-            if len(chunk) >= chunk_size:
-                flush()
-
-        return add
-
-    def message_counts(self) -> dict[int, int]:
-        """Messages added so far per channel (written or in the chunk in progress)."""
-        return {cid: n + len(self._index[cid]) // 2 for cid, n in self._counts.items()}
+    def tell(self) -> int:
+        return self._pos
 
     def flush(self) -> None:
-        """Write out the chunk in progress (if it holds a message); with ``background``,
-        hand it to the writing thread."""
-        if not self._in_chunk:
-            return
-        raw = bytes(self._chunk)
-        self._chunk.clear()
-        lists = []
-        messages = 0
-        for cid in self._in_chunk:
-            entries = self._index[cid]
-            lists.append((cid, entries.copy()))
-            self._counts[cid] += len(entries) // 2
-            messages += len(entries) // 2
-            entries.clear()
-        self._in_chunk.clear()
-        start = min(min(entries[0::2]) for _, entries in lists)
-        end = max(max(entries[0::2]) for _, entries in lists)
-        if self._start_time is None or start < self._start_time:
-            self._start_time = start
-        self._end_time = max(self._end_time, end)
-        self._message_count += messages
-        if not self.background:
-            self._write_chunk(raw, start, end, lists)
-            return
-        self._raise_error()
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._writing, name="mcap-chunks",
-                                            daemon=True)
-            self._thread.start()
-        self._jobs.put((raw, start, end, lists))
-
-    def _write_chunk(self, raw: bytes, start: int, end: int,
-                     lists: list[tuple[int, list[int]]]) -> None:
-        """Compress one chunk and write it with its message indexes (one write)."""
-        body = raw if self._compress is None else self._compress(raw)
-        chunk_rec = _record(_OP_CHUNK, struct.pack(
-            "<QQQI", start, end, len(raw), zlib.crc32(raw))
-            + _s(self.compression) + struct.pack("<Q", len(body)) + body)
-        chunk_offset = self._pos
-        out = bytearray(chunk_rec)
-        index_offsets = []
-        for cid, entries in lists:
-            index_offsets.append((cid, chunk_offset + len(out)))
-            n = len(entries)
-            out += _record(_OP_MESSAGE_INDEX, struct.pack(f"<HI{n}Q", cid, n * 8, *entries))
-        offsets = b"".join(struct.pack("<HQ", c, o) for c, o in index_offsets)
-        self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, struct.pack(
-            "<QQQQ", start, end, chunk_offset, len(chunk_rec))
-            + struct.pack("<I", len(offsets)) + offsets
-            + struct.pack("<Q", len(out) - len(chunk_rec)) + _s(self.compression)
-            + struct.pack("<QQ", len(body), len(raw))))
-        self._write(out)
-
-    def _writing(self) -> None:
-        """The writing thread: chunks in order until the ``None`` that ends it."""
-        while True:
-            job = self._jobs.get()
-            try:
-                if job is None:
-                    return
-                if self._error is None:
-                    self._write_chunk(*job)
-            except BaseException as e:  # noqa: BLE001 - raised in the caller's thread
-                self._error = e
-            finally:
-                self._jobs.task_done()
-
-    def _raise_error(self) -> None:
-        """Raise what went wrong in the writing thread (again at every later call: the
-        chunks after it are not written)."""
-        if self._error is not None:
-            raise self._error
-
-    def drain(self) -> None:
-        """Wait until every chunk handed to the writing thread is written (and raise what
-        went wrong there, if anything)."""
-        if self._thread is not None:
-            self._jobs.join()
-        self._raise_error()
-
-    def stop(self) -> None:
-        """Write what is queued and end the writing thread (idempotent)."""
-        if self._thread is not None:
-            self._jobs.put(None)
-            self._thread.join()
-            self._thread = None
-        self._raise_error()
-
-    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
-        """A metadata record, written at once (outside the chunks)."""
-        self.drain()
-        rec = _record(_OP_METADATA, _s(name) + _map(data))
-        self._metadata_indexes.append(_record(_OP_METADATA_INDEX, struct.pack(
-            "<QQ", self._pos, len(rec)) + _s(name)))
-        self._write(rec)
-
-    def finish(self) -> None:
-        """Write the last chunk, the data end, the summary and the footer."""
-        try:
-            self.flush()
-        finally:
-            self.stop()
-        if self._pending:  # registered but never used: still in the data section
-            for rec in self._pending:
-                self._write(rec)
-            self._pending.clear()
-        self._write(_record(_OP_DATA_END, struct.pack("<I", 0)))
-        summary_start = self._pos
-        groups: list[tuple[int, bytes]] = [
-            (_OP_SCHEMA, b"".join(self._schemas.values())),
-            (_OP_CHANNEL, b"".join(self._channels.values())),
-            (_OP_STATISTICS, self._statistics()),
-            (_OP_CHUNK_INDEX, b"".join(self._chunk_indexes)),
-            (_OP_METADATA_INDEX, b"".join(self._metadata_indexes)),
-        ]
-        summary = bytearray()
-        offsets = bytearray()
-        for op, data in groups:
-            if data:
-                offsets += _record(_OP_SUMMARY_OFFSET, struct.pack(
-                    "<BQQ", op, summary_start + len(summary), len(data)))
-                summary += data
-        summary_offset_start = summary_start + len(summary)
-        summary += offsets
-        footer_head = struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, summary_offset_start)
-        crc = zlib.crc32(footer_head, zlib.crc32(summary))
-        self._write(summary + footer_head + struct.pack("<I", crc) + _MAGIC)
-
-    def _statistics(self) -> bytes:
-        counts = b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items())
-        return _record(_OP_STATISTICS, struct.pack(
-            "<QHIIIIQQ", self._message_count, len(self._schemas), len(self._channels), 0,
-            len(self._metadata_indexes), len(self._chunk_indexes), self._start_time or 0,
-            self._end_time) + struct.pack("<I", len(counts)) + counts)
+        pass
 
 
 class McapLog:
-    """An MCAP log being written: channels and schemas are registered on first use.
+    """An MCAP log being written (by ``mcap.writer.Writer``): channels and schemas are
+    registered on first use, each topic's messages numbered from 0.
 
     Parameters
     ----------
     path : the file (created or replaced)
     chunk_size : uncompressed bytes per chunk
     compression : "zstd" or "none"
-    background : finished chunks are compressed and written by a thread (see
-        :class:`McapWriter`); :meth:`close` waits for them
     """
 
     def __init__(self, path: str | Path, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = "zstd", background: bool = True) -> None:
-        import flatfloor
+                 compression: str = "zstd") -> None:
+        from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
+        kinds = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
+        if compression not in kinds:
+            raise ValueError(f"unsupported MCAP compression {compression!r}")
         self.path = Path(path)
         try:
             # unbuffered: each finished chunk reaches the OS at once
             self._file = open(self.path, "wb", buffering=0)  # noqa: SIM115
         except OSError as e:
             raise LogError(f"{self.path}: cannot write the log ({e.strerror or e})") from None
-        self._writer = McapWriter(self._file, chunk_size,
-                                  "" if compression == "none" else compression,
-                                  PROFILE, f"flatfloor {flatfloor.__version__}",
-                                  background=background)
+        self._writer = Writer(_Unbuffered(self._file), chunk_size=int(chunk_size),
+                              compression=kinds[compression])
+        self._writer.start(PROFILE, f"flatfloor {__version__}; {LIBRARY_IDENTIFIER}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._channel_schema: dict[int, int] = {}
+        self._counts: dict[int, int] = {}
         self._adders: dict[str, Callable[[bytes, int, int], None]] = {}
         self._last_flush = time.monotonic()
         self.closed = False
@@ -424,16 +150,28 @@ class McapLog:
         if cid is None:
             sid = self._schemas.get(type_name)
             if sid is None:
-                sid = len(self._schemas) + 1
-                self._writer.register_schema(sid, type_name, rt.SCHEMA_ENCODING,
-                                             rt.schema_text(type_name).encode())
+                sid = self._writer.register_schema(type_name, rt.SCHEMA_ENCODING,
+                                                   rt.schema_text(type_name).encode())
                 self._schemas[type_name] = sid
-            cid = len(self._channels) + 1
-            self._writer.register_channel(cid, sid, topic, rt.MESSAGE_ENCODING)
+            cid = self._writer.register_channel(topic, rt.MESSAGE_ENCODING, sid)
             self._channels[topic] = cid
             self._channel_schema[cid] = sid
-            self._adders[topic] = self._writer.channel_adder(cid)
+            self._adders[topic] = self._adder(cid)
         return cid
+
+    def _adder(self, channel_id: int) -> Callable[[bytes, int, int], None]:
+        """``add(data, log_time, publish_time)`` of one channel, its messages numbered (the
+        per-message path of a run's log: the look-ups are bound once)."""
+        add_message = self._writer.add_message
+        counts = self._counts
+        counts[channel_id] = 0
+
+        def add(data: bytes, log_time: int, publish_time: int) -> None:
+            sequence = counts[channel_id]
+            counts[channel_id] = sequence + 1
+            add_message(channel_id, log_time, data, publish_time, sequence)
+
+        return add
 
     def writer(self, topic: str, type_name: str) -> Callable[[bytes, int, int], None]:
         """``add(data, log_time_ns, publish_time_ns)``: :meth:`write` for one topic (its
@@ -465,11 +203,8 @@ class McapLog:
     def counts(self) -> dict[str, tuple[str, int]]:
         """What was logged: topic → (ROS 2 type, messages)."""
         types = {sid: name for name, sid in self._schemas.items()}
-        counts = self._writer.message_counts()
-        out = {}
-        for topic, cid in sorted(self._channels.items()):
-            out[topic] = (types[self._channel_schema[cid]], counts[cid])
-        return out
+        return {topic: (types[self._channel_schema[cid]], self._counts[cid])
+                for topic, cid in sorted(self._channels.items())}
 
     def maybe_flush(self) -> None:
         """Write out the chunk in progress if the last flush is older than
@@ -517,9 +252,10 @@ class TopicLogger:
 
     Call it with ``(t_ns, executor)`` after the executor's reset (``t_ns`` = the start) and
     after every tick (``t_ns`` = the tick that ran). It logs each topic's new messages whose
-    stamp falls on the sampling period (the controller's), every motion-capture sample, the
+    stamp falls on the sampling period (the controller's), every new message of a measurement
+    (a message class registered with ``every_sample``: the motion capture's, an IMU's), the
     truth's ``/tf``, the planned path once, and the plant's actuator statistics
-    (``/plant/stats``, from a node named ``plant`` that has ``stats``) at every sample.
+    (``/plant/stats``, the plant's ``stats`` port) at every sample where they changed.
 
     A sink that has ``writer(topic, type_name)`` (an :class:`McapLog`) is written through
     the function it returns for each topic, without the look-ups of ``write`` per message.
@@ -528,7 +264,8 @@ class TopicLogger:
     ----------
     sinks : where the encoded messages go (an :class:`McapLog`, a live view)
     sample_period_ns : the sampling period [ns] (the controller's)
-    every_sample : topics logged at every new message, whatever its stamp
+    every_sample : topics logged at every new message, whatever its stamp (default: the
+        topics of the message classes registered with ``every_sample``)
     on_sample : called with the sample time [ns] after each sample is logged (pacing,
         progress)
     """
@@ -537,17 +274,18 @@ class TopicLogger:
         self,
         sinks: Iterable[Sink],
         sample_period_ns: int,
-        every_sample: Iterable[str] = ("/mocap/pose",),
+        every_sample: Iterable[str] | None = None,
         on_sample: Callable[[int], None] | None = None,
     ) -> None:
         self.sinks = list(sinks)
         self.period = int(sample_period_ns)
-        self.every_sample = frozenset(every_sample)
+        self.every_sample = frozenset(
+            every_sample if every_sample is not None
+            else (s.topic for s in MESSAGES.values() if s.every_sample))
         self.on_sample = on_sample
         self._flushes = [f for f in (getattr(s, "maybe_flush", None) for s in self.sinks) if f]
         self._handlers: dict[str, _Handler] = {}
         self._emits: dict[str, Emit] = {}
-        self._stats_node: Any = None
         self._last_stats: tuple[float, float, float] | None = None
         self._executor: Executor | None = None
         self.skipped_topics: set[str] = set()
@@ -587,10 +325,10 @@ class TopicLogger:
         except KeyError:
             h = _Handler("", None, False)
             self.skipped_topics.add(topic)
-        if topic == "/truth/state" and isinstance(msg, PlatformState):
+        if topic == TRUTH_STATE and isinstance(msg, PlatformState):
             h.view = self._tf_view()
-        elif topic == "/planner/trajectory":
-            h.view = lambda m, lt: self._emit(PATH_TOPIC, "nav_msgs/Path",
+        elif topic == PLANNER_TRAJECTORY:
+            h.view = lambda m, lt: self._emit(PLANNER_PATH, rt.VIEWS[PLANNER_PATH],
                                               rt.path_message(m), lt, m.stamp_ns)
         self._handlers[topic] = h
         return h
@@ -603,7 +341,7 @@ class TopicLogger:
         def view(m: PlatformState, log_time: int) -> None:
             nonlocal emit
             if emit is None:
-                emit = self._emitter(TF_TOPIC, "tf2_msgs/TFMessage")
+                emit = self._emitter(TF, rt.VIEWS[TF])
             emit(tf_message(m), m.stamp_ns, m.stamp_ns)
 
         return view
@@ -611,13 +349,10 @@ class TopicLogger:
     def __call__(self, t_ns: int, executor: Executor) -> None:
         if self._executor is None:
             self._executor = executor
-            for node in executor.nodes:
-                if node.name == "plant" and hasattr(node, "stats"):
-                    self._stats_node = node
         period = self.period
         handlers = self._handlers
         for topic, msg in executor.topics.items():
-            if msg is None:
+            if msg is None or topic == PLANT_STATS:  # logged when it changes, below
                 continue
             h = handlers.get(topic)
             if h is None:
@@ -639,33 +374,29 @@ class TopicLogger:
                 h.view(msg, log_time)
         sample = t_ns % period == 0
         if sample and t_ns > 0 or self._last_stats is None:
-            self._log_stats(executor.t_ns)
+            self._log_stats(executor.topics.get(PLANT_STATS))
         if sample:
             if self.on_sample is not None:
                 self.on_sample(t_ns)
             for flush in self._flushes:
                 flush()
 
-    def _log_stats(self, stamp: int) -> None:
-        node = self._stats_node
-        if node is None:
+    def _log_stats(self, msg: Message | None) -> None:
+        if not isinstance(msg, PlantStats):
             return
-        st = node.stats
-        if (st.impulse_Ns, st.valve_open_s, st.wheel_saturated_s) == self._last_stats:
-            return  # (every sample: compared before the floats are made)
-        values = (float(st.impulse_Ns), float(st.valve_open_s), float(st.wheel_saturated_s))
+        values = (msg.impulse_Ns, msg.valve_open_s, msg.wheel_saturated_s)
         if values == self._last_stats:
             return
         self._last_stats = values
-        msg = rt.PlantStats(stamp, *values)
-        self._emit(STATS_TOPIC, "flatfloor_msgs/PlantStats", rt.encode(msg), stamp, stamp)
+        stamp = msg.stamp_ns
+        self._emit(PLANT_STATS, rt.ros_type(PlantStats), rt.encode(msg), stamp, stamp)
 
     def finish(self) -> None:
         """Log the plant's final statistics (after the last tick)."""
         if self._executor is not None:
-            self._log_stats(self._executor.t_ns)
+            self._log_stats(self._executor.topics.get(PLANT_STATS))
 
-    def log_reference(self, result: SimResult, topic: str = "/controller/reference") -> None:
+    def log_reference(self, result: SimResult, topic: str = CONTROLLER_REFERENCE) -> None:
         """Log the result's reference on ``topic`` if the run published none there (``coast``
         computes its reference after the run)."""
         h = self._handlers.get(topic)
@@ -784,7 +515,7 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
                 elif isinstance(rec, Schema):
                     schemas[rec.id] = rec.name if rec.encoding == rt.SCHEMA_ENCODING else ""
                 elif isinstance(rec, Channel):
-                    type_name = rt._normalise_type(schemas.get(rec.schema_id, ""))
+                    type_name = normalise_type(schemas.get(rec.schema_id, ""))
                     if rec.id in channels:
                         continue
                     channels[rec.id] = (rec.topic, type_name)

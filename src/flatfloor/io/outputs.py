@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import queue
-import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -57,31 +56,12 @@ def timeseries_table(result: SimResult) -> np.ndarray:
 
 
 def csv_rows(table: np.ndarray) -> str:
-    """The rows of a 2-D float table as CSV lines of ``repr``-exact floats.
-
-    Long tables (and any once numba's compiler is loaded, as in a run: it has run the plant's
-    kernel) are formatted by the compiled :func:`flatfloor.io.floatrepr.csv_text`, the same
-    text about ten times faster; short ones by ``repr``, which needs no compiler."""
-    if table.size >= COMPILED_MIN_VALUES or _compiler_loaded():
-        from flatfloor.io.floatrepr import csv_text
-
-        return csv_text(table)
-    return "".join(",".join(map(repr, row)) + "\n" for row in table.tolist())
-
-
-COMPILED_MIN_VALUES = 300_000
-"""From this many values the compiled formatter pays for itself even in a process that has
-not loaded numba's compiler yet (≈ 0.3 s once, against ≈ 1 µs per value for ``repr``)."""
-
-
-def _compiler_loaded() -> bool:
-    """Whether numba's compiler is loaded already (a compiled function of flatfloor has
-    run), so that the compiled formatter costs only its own cached code (≈ 4 ms)."""
-    for name, attr in (("flatfloor.sim.kernel", "advance"), ("flatfloor.io.floatrepr",
-                                                           "_csv_bytes")):
-        if getattr(getattr(sys.modules.get(name), attr, None), "signatures", None):
-            return True
-    return False
+    """The rows of a 2-D float table as CSV lines: each value ``repr(float(v))``, separated
+    by ``,``, each row ending in ``\\n`` (``""`` for no rows)."""
+    rows = np.asarray(table, dtype=np.float64)
+    if rows.ndim != 2:
+        raise ValueError("csv_rows takes a 2-D table")
+    return "".join([",".join(map(repr, row)) + "\n" for row in rows.tolist()])
 
 
 class TimeseriesWriter:
@@ -90,8 +70,7 @@ class TimeseriesWriter:
 
     One row per controller tick; values in SI units, ``repr``-exact floats. The bytes do not
     depend on how the rows are split into blocks. With ``background`` the rows are formatted
-    and written by a thread (the compiled formatter releases the GIL, so a run goes on
-    meanwhile; at most two blocks wait), and :meth:`close` waits for it."""
+    and written by a thread (at most two blocks wait), and :meth:`close` waits for it."""
 
     def __init__(self, path: Path, n_thrusters: int, background: bool = False) -> None:
         self.path = Path(path)

@@ -7,23 +7,22 @@ files (:mod:`flatfloor.messages.schemas`), the CDR codec (:mod:`flatfloor.messag
 the shape checks of the transport. Topic names are the constants of
 :mod:`flatfloor.messages.topics`.
 
-============================ ================================ ===========================
-message                      ROS 2 type                       default topic
-============================ ================================ ===========================
-:class:`PlatformState`       flatfloor_msgs/PlatformState     ``/truth/state``
-:class:`MocapPose`           flatfloor_msgs/MocapPose         ``/mocap/pose``
-:class:`WheelEncoder`        sensor_msgs/JointState           ``/wheel/encoder``
-:class:`StateEstimate`       flatfloor_msgs/StateEstimate     ``/observer/estimate``
-:class:`ReferenceState`      flatfloor_msgs/Reference         ``/controller/reference``
-:class:`ControlRequest`      flatfloor_msgs/ControlRequest    ``/controller/request``
-:class:`ThrusterCommand`     flatfloor_msgs/ThrusterCommand   ``/cmd/thrusters``
-:class:`WheelCommand`        flatfloor_msgs/WheelCommand      ``/cmd/wheel``
-:class:`PlannedTrajectory`   flatfloor_msgs/Trajectory        ``/planner/trajectory``
-:class:`PlantStats`          flatfloor_msgs/PlantStats        ``/plant/stats``
-============================ ================================ ===========================
-
-(The table is checked against the registry by the tests; each class declares its fields'
-shapes.) Times are integer nanoseconds (``stamp_ns``) on the executor's clock.
+Each class declares its fields' shapes. Times are integer nanoseconds (``stamp_ns``) on the
+executor's clock. The messages (this table is made from the registry at import):
 """
 
 from flatfloor.messages import types as _types  # noqa: F401  (registers every message class)
+from flatfloor.messages.registry import MESSAGES as _MESSAGES
+
+
+def _table() -> str:
+    rows = [(f":class:`{s.name}`", s.ros_type, f"``{s.topic}``") for s in _MESSAGES.values()]
+    widths = [max(len(r[i]) for r in [*rows, ("message", "ROS 2 type", "default topic")])
+              for i in range(3)]
+    rule = " ".join("=" * w for w in widths)
+    line = lambda r: " ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()  # noqa: E731
+    return "\n".join(["", rule, line(("message", "ROS 2 type", "default topic")), rule,
+                      *(line(r) for r in rows), rule, ""])
+
+
+__doc__ = (__doc__ or "") + _table()

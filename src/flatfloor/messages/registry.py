@@ -52,6 +52,8 @@ class MessageSpec:
     shapes : field → declared shape (see :data:`Dim`), one for every field but ``stamp_ns``
     alternates : other ROS 2 types that are also read as this class (the standard types a
         real platform's recording may carry instead, e.g. ``nav_msgs/Odometry``)
+    every_sample : a measurement whose every new message is logged (other topics are logged
+        at the controller's sampling period)
     """
 
     cls: type
@@ -59,6 +61,7 @@ class MessageSpec:
     topic: str
     shapes: Mapping[str, Shape] = field(default_factory=dict)
     alternates: tuple[str, ...] = ()
+    every_sample: bool = False
 
     @property
     def name(self) -> str:
@@ -118,7 +121,8 @@ def _claim(spec: MessageSpec) -> None:
 
 
 def message(ros_type: str, topic: str, shapes: Mapping[str, Shape] | None = None, *,
-            alternates: tuple[str, ...] = ()) -> Callable[[C], C]:
+            alternates: tuple[str, ...] = (), every_sample: bool = False
+            ) -> Callable[[C], C]:
     """Register a message class (a class decorator, above ``@dataclass``).
 
     Parameters
@@ -127,6 +131,7 @@ def message(ros_type: str, topic: str, shapes: Mapping[str, Shape] | None = None
     topic : its default topic (a constant of :mod:`flatfloor.messages.topics`)
     shapes : field → shape, for every field but ``stamp_ns`` (``()`` for a scalar)
     alternates : other ROS 2 types read as this class
+    every_sample : log every new message (a measurement), not only at the sampling period
 
     Raises
     ------
@@ -149,6 +154,7 @@ def message(ros_type: str, topic: str, shapes: Mapping[str, Shape] | None = None
             cls, ros_type, topic,
             MappingProxyType({n: _check_shape(cls, n, shapes[n]) for n in names}),
             tuple(alternates),
+            every_sample,
         )
         _claim(spec)
         _BY_CLASS[cls] = spec

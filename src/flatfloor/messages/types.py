@@ -40,7 +40,7 @@ class PlatformState(Message):
 @message("flatfloor_msgs/MocapPose", topics.MOCAP_POSE,
          {"position": (2,), "orientation": (4,), "theta": (), "velocity": (2,),
           "angular_velocity": ()},
-         alternates=("geometry_msgs/PoseStamped",))
+         alternates=("geometry_msgs/PoseStamped",), every_sample=True)
 @dataclass(frozen=True, slots=True)
 class MocapPose(Message):
     """A motion-capture sample, taken at ``stamp_ns`` (delivered later by the latency).

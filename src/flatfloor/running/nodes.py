@@ -23,7 +23,8 @@ from flatfloor.running.description import RunDescription
 from flatfloor.runtime.node import Node, Port
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.plant import Plant
-from flatfloor.sim.sensors import MotionCapture, WheelEncoderSensor, sensor_rngs
+from flatfloor.sim.registry import SensorSpec, sensors
+from flatfloor.sim.sensors import sensor_rngs
 
 
 @dataclass
@@ -51,14 +52,6 @@ class BuildContext:
         """The tracker's implementations (a tracking run has them)."""
         assert self.desc.roles is not None, "a free-motion run has no tracker"
         return self.desc.roles
-
-
-def _mocap(c: BuildContext) -> Node:
-    return MotionCapture(c.desc.cfg.sensors, c.rngs["mocap"])
-
-
-def _wheel_encoder(c: BuildContext) -> Node:
-    return WheelEncoderSensor(c.desc.cfg.sensors, c.rngs["wheel_encoder"])
 
 
 def _observer(c: BuildContext) -> Node:
@@ -140,9 +133,14 @@ class NodeSpec:
     stream: int | None = None
 
 
+def _sensor_node(sensor: SensorSpec) -> NodeSpec:
+    return NodeSpec(sensor.name, lambda c: sensor.build(c.desc.cfg, c.rngs[sensor.name]),
+                    enabled=lambda d: sensor.enabled(d.cfg), observed=sensor.observed,
+                    stream=sensor.stream)
+
+
 NODES: tuple[NodeSpec, ...] = (
-    NodeSpec("mocap", _mocap, stream=0),
-    NodeSpec("wheel_encoder", _wheel_encoder, stream=1),
+    *(_sensor_node(s) for s in sensors()),
     NodeSpec("observer", _observer, tracker=True),
     NodeSpec("planner", _planner, tracker=True),
     NodeSpec("controller", _controller, tracker=True),
@@ -150,8 +148,9 @@ NODES: tuple[NodeSpec, ...] = (
     NodeSpec("recorder", _recorder),
     NodeSpec("plant", _plant),
 )
-"""What a run is made of, in stepping order: the sensors, the tracker, the recorder, the
-plant (which steps last: it advances the truth with the tick's commands)."""
+"""What a run is made of, in stepping order: the sensors (:func:`flatfloor.sim.registry.sensors`),
+the tracker, the recorder, the plant (which steps last: it advances the truth with the
+tick's commands)."""
 
 
 def node_names(desc: RunDescription) -> tuple[str, ...]:

@@ -18,6 +18,7 @@ from flatfloor.config import SensorFault, SensorsConfig
 from flatfloor.messages import topics
 from flatfloor.messages.types import Message, MocapPose, PlatformState, WheelEncoder
 from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
+from flatfloor.sim.registry import SensorSpec, register_sensor
 
 NOISE_BATCH = 256
 """Samples whose noise a sensor draws from its rng at once (the same numbers as one draw
@@ -205,3 +206,8 @@ class WheelEncoderSensor(Node):
 def sensor_rngs(seed: int, count: int = 2) -> list[np.random.Generator]:
     """Independent generators for the sensors, derived from the run's seed."""
     return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
+
+
+register_sensor(SensorSpec("mocap", lambda cfg, rng: MotionCapture(cfg.sensors, rng), stream=0))
+register_sensor(SensorSpec("wheel_encoder", lambda cfg, rng: WheelEncoderSensor(cfg.sensors, rng),
+                           stream=1))
