@@ -224,8 +224,22 @@ class FloorConfig(Section):
         return v
 
 
+class ImuConfig(Section):
+    """A body-frame IMU (gyro and accelerometer), off by default."""
+
+    enabled: Annotated[bool, Field(strict=True)] = False
+    rate: Positive = Field(100.0, description="sampling rate [Hz]")
+    sigma_gyro: NonNegative = Field(8.7e-4, description="gyro white noise per sample [rad/s]")
+    sigma_accel: NonNegative = Field(0.01, description="accelerometer noise per sample [m/s^2]")
+    gyro_bias: Finite = Field(0.0, description="initial gyro bias [rad/s]")
+    accel_bias: Vec2 = Field((0.0, 0.0), description="initial accelerometer bias (x, y) [m/s^2]")
+    gyro_bias_walk: NonNegative = Field(0.0, description="gyro bias random walk [rad/s/sqrt(s)]")
+    accel_bias_walk: NonNegative = Field(
+        0.0, description="accelerometer bias random walk [m/s^2/sqrt(s)]")
+
+
 class SensorsConfig(Section):
-    """Motion capture and wheel encoder."""
+    """Motion capture, wheel encoder and the optional IMU."""
 
     rate: Positive = Field(10.0, description="motion-capture rate [Hz]")
     latency: NonNegative = Field(0.0, description="motion-capture latency [s]")
@@ -238,6 +252,7 @@ class SensorsConfig(Section):
     fault_schedule: list[SensorFault] = Field(
         default_factory=list, description="motion-capture faults during the run"
     )
+    imu: ImuConfig = ImuConfig()
 
 
 class ControllerBase(Section):

@@ -12,6 +12,7 @@ platform's number of thrusters, ``N`` a trajectory's number of knots.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -148,3 +149,43 @@ class PlantStats(Message):
     impulse_Ns: float
     valve_open_s: float
     wheel_saturated_s: float
+
+
+@message("sensor_msgs/Imu", topics.IMU_DATA, {"angular_velocity": (), "linear_acceleration": (2,)},
+         every_sample=True)
+@dataclass(frozen=True, slots=True)
+class ImuSample(Message):
+    """A body-frame IMU sample: the gyro's yaw rate ``angular_velocity`` [rad/s] and the
+    accelerometer's ``linear_acceleration``, shape (2,), body x and y [m/s²] (the horizontal
+    specific force; on a level floor the z axis reads g).
+
+    As ``sensor_msgs/Imu`` (frame ``base_link``): no orientation (its covariance's first
+    element −1, as REP 145 says for an IMU without one), z rate 0 and z acceleration g.
+    """
+
+    angular_velocity: float
+    linear_acceleration: NDArray[np.float64]
+
+    GRAVITY = 9.80665
+    """Standard gravity [m/s²]: what the accelerometer's z axis reads on a level floor."""
+
+    def to_ros(self) -> dict[str, object]:
+        """The ``sensor_msgs/Imu`` fields."""
+        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+        ax, ay = (float(v) for v in self.linear_acceleration)
+        return {
+            "header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": "base_link"},
+            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+            "orientation_covariance": [-1.0] + [0.0] * 8,
+            "angular_velocity": {"x": 0.0, "y": 0.0, "z": float(self.angular_velocity)},
+            "angular_velocity_covariance": [0.0] * 9,
+            "linear_acceleration": {"x": ax, "y": ay, "z": self.GRAVITY},
+            "linear_acceleration_covariance": [0.0] * 9,
+        }
+
+    @classmethod
+    def from_ros(cls, r: Any) -> ImuSample:
+        """From the decoded ``sensor_msgs/Imu`` fields (those of any IMU driver)."""
+        stamp = int(r.header.stamp.sec) * 1_000_000_000 + int(r.header.stamp.nanosec)
+        a = r.linear_acceleration
+        return cls(stamp, float(r.angular_velocity.z), np.array([a.x, a.y], dtype=float))
