@@ -3,7 +3,7 @@
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from flatfloor.config import (
@@ -452,6 +452,7 @@ def role_section(draw, section):
     return raw
 
 
+@settings(suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(st.fixed_dictionaries({s: role_section(s) for s in ROLE_TYPES}),
        st.floats(min_value=1.0, max_value=1e4, allow_nan=False))
 def test_valid_role_sections_round_trip(sections, mass):

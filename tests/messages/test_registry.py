@@ -225,6 +225,11 @@ def messages(draw: st.DrawFn, spec: MessageSpec) -> T.Message:
     trajectory knots 1–4), every float (NaN, ±0, ±∞, subnormals)."""
     n = draw(st.integers(0, 12))
     rows = draw(st.integers(1, 4))
+    if spec.cls is T.NodeEvents:  # strings: a source and one line per event
+        line = st.text(st.characters(blacklist_categories=("Cs",)), max_size=40)
+        return T.NodeEvents(draw(STAMPS), draw(line), tuple(draw(
+            st.lists(ANY_FLOAT, min_size=n, max_size=n))), tuple(draw(
+            st.lists(line, min_size=n, max_size=n))))
     values: dict[str, Any] = {}
     for name, shape in spec.shapes.items():
         dtype = _dtype(spec.cls, name)
@@ -249,6 +254,8 @@ def _bits(value: Any) -> Any:
         return (value.dtype.str, value.shape, value.tobytes())
     if isinstance(value, float | np.floating):
         return struct.pack("<d", float(value))
+    if isinstance(value, tuple):
+        return tuple(_bits(v) for v in value)
     return value
 
 

@@ -259,8 +259,9 @@ def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run
 
 def test_ctrl_c_stops_every_process_and_keeps_what_ran(tmp_path):
     out = tmp_path / "interrupted"
-    proc = _cli("run", "circle", "--runtime", "zenoh", "--realtime", *SHORT, "--out", str(out),
-                "--quiet")
+    # a minute of real time: the signal comes long before the end, even on a loaded machine
+    proc = _cli("run", "circle", "--runtime", "zenoh", "--realtime", "--set", "scenario.states=6",
+                "--set", "scenario.duration=60", "--out", str(out), "--quiet")
     started, _ = _lines_until(proc, r"zenoh: started (.*); router", 60)
     pids = [int(p) for p in re.findall(r"\d+", started.group(1))]
     _lines_until(proc, r"all nodes up", 90)

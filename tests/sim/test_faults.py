@@ -54,7 +54,7 @@ def test_sensor_faults_corrupt_drop_and_delay_samples():
     for k in range(16):
         t = seconds_to_ns(0.1 * k)
         out = mocap.step(t, {"state": PlatformState(t, np.zeros(7))})
-        if out:
+        if "pose" in out:
             got[k] = out["pose"]
     assert np.isnan(got[2].position).all()
     assert 4 not in got and 5 not in got and 6 not in got and mocap.dropped == 3

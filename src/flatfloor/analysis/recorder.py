@@ -10,7 +10,7 @@ when the stream is bounded.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -22,6 +22,7 @@ from flatfloor.messages.registry import spec_of
 from flatfloor.messages.types import (
     Message,
     MocapPose,
+    NodeEvents,
     PlatformState,
     ReferenceState,
     StateEstimate,
@@ -239,3 +240,42 @@ class Recorder(Node):
         """What was recorded so far, as the stream keeps it."""
         self.flush()
         return self.stream.result()
+
+
+class EventRecorder(Node):
+    """Collects what the nodes report: subscribes to every ``events`` port of the run (each
+    node's :class:`~flatfloor.messages.types.NodeEvents` on ``/NAME/events``) and keeps each
+    new message's entries, in the order they arrive.
+
+    Parameters
+    ----------
+    topics : the event topics to collect (optional inputs: a run without events wires)
+    period_ns : how often it looks [ns]: the executor's tick, so it sees every message
+    """
+
+    name = "event_recorder"
+    outputs: Mapping[str, Port] = {}
+
+    def __init__(self, topics: Sequence[str], period_ns: int) -> None:
+        self.period_ns = period_ns
+        self.inputs = {f"events{k}": Port(topic, NodeEvents, optional=True)
+                       for k, topic in enumerate(topics)}
+        self.reset(0)
+
+    def reset(self, t_ns: int) -> dict[str, Message]:
+        self.entries: list[dict[str, object]] = []
+        self._last: dict[str, Message | None] = dict.fromkeys(self.inputs)
+        return {}
+
+    def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
+        for port, msg in inputs.items():
+            if isinstance(msg, NodeEvents) and msg is not self._last[port]:
+                self._last[port] = msg
+                self.entries.extend(msg.entries())
+        return {}
+
+
+def event_topics(nodes: Iterable[Node]) -> list[str]:
+    """The topics of the nodes' event ports (outputs carrying ``NodeEvents``), in node
+    order."""
+    return [p.topic for n in nodes for p in n.outputs.values() if p.type is NodeEvents]

@@ -38,7 +38,7 @@ from flatfloor.messages.types import (
     WheelEncoder,
 )
 from flatfloor.model.platform import Platform
-from flatfloor.runtime.node import NS_PER_S, Node, Port
+from flatfloor.runtime.node import NS_PER_S, EventSource, Node, Port
 
 
 def _checked(
@@ -105,15 +105,16 @@ class PlannerNode(Node):
         return {}
 
 
-class ObserverNode(Node):
+class ObserverNode(EventSource, Node):
     """State estimation from motion capture, wheel encoder and the commands actually sent.
 
     Inputs: ``mocap`` (``/mocap/pose``), ``encoder`` (``/wheel/encoder``), ``thrusters`` and
     ``wheel`` (``/cmd/*``, the commands sent at the previous tick and held since), and any
     ``extra_inputs`` (the run's other sensors: each new message on one is handed to the
     observer's ``measure(port, message)`` before the step, if the observer has that method).
-    Output: ``estimate`` (``/observer/estimate``). A tick without a new motion-capture sample
-    is a prediction-only step.
+    Outputs: ``estimate`` (``/observer/estimate``) and ``events`` (``/observer/events``:
+    rejected measurements, re-initialisations). A tick without a new motion-capture sample is
+    a prediction-only step.
 
     Parameters
     ----------
@@ -132,7 +133,8 @@ class ObserverNode(Node):
         "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand),
         "wheel": Port(topics.CMD_WHEEL, WheelCommand),
     }
-    outputs = {"estimate": Port(topics.OBSERVER_ESTIMATE, StateEstimate)}
+    outputs = {"estimate": Port(topics.OBSERVER_ESTIMATE, StateEstimate),
+               "events": EventSource.events_port("observer")}
 
     def __init__(
         self, observer: Observer, platform: Platform, x0: NDArray[np.float64], period_ns: int,
@@ -158,7 +160,7 @@ class ObserverNode(Node):
         self.observer.reset(self.x0, None, t_ns / NS_PER_S)
         self._sync.reset()
         self.missed = 0
-        self.events: list[dict[str, object]] = []
+        self.reset_events()
         self._counts = (0, 0)
         self._seen: dict[str, Message | None] = dict.fromkeys(self.extra)
         return {"estimate": self._estimate(t_ns)}
@@ -218,9 +220,9 @@ class ObserverNode(Node):
                 if counts[1] > self._counts[1]
                 else "measurement rejected by the innovation gate"
             )
-            self.events.append({"t": t_ns / NS_PER_S, "source": self.name, "event": what})
+            self.report(t_ns, what)
             self._counts = counts
-        return {"estimate": self._estimate(t_ns)}
+        return {"estimate": self._estimate(t_ns), **self.take_events(t_ns)}
 
 
 class ControllerNode(Node):

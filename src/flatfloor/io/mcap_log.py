@@ -49,7 +49,13 @@ from flatfloor.messages.topics import (
     TF,
     TRUTH_STATE,
 )
-from flatfloor.messages.types import Message, PlantStats, PlatformState, ReferenceState
+from flatfloor.messages.types import (
+    Message,
+    NodeEvents,
+    PlantStats,
+    PlatformState,
+    ReferenceState,
+)
 
 if TYPE_CHECKING:
     from flatfloor.analysis.result import SimResult
@@ -319,6 +325,10 @@ class TopicLogger:
         emit(data, log_time, stamp)
 
     def _handler(self, topic: str, msg: Message) -> _Handler:
+        if isinstance(msg, NodeEvents):  # the run's events go into its metadata, once
+            h = _Handler("", None, False)
+            self._handlers[topic] = h
+            return h
         try:
             h = _Handler(rt.ros_type(type(msg)), rt.encoder_for(type(msg)),
                          topic in self.every_sample)

@@ -27,9 +27,17 @@ CMD_WHEEL = "/cmd/wheel"
 """Wheel torque commands (:class:`~flatfloor.messages.types.WheelCommand`)."""
 PLANT_STATS = "/plant/stats"
 """What the simulated actuators delivered (:class:`~flatfloor.messages.types.PlantStats`)."""
+EVENTS = "/events"
+"""What nodes report happened (:class:`~flatfloor.messages.types.NodeEvents`); each node
+publishes on its own, :func:`events_of`."""
 TF = "/tf"
 """``tf2_msgs/TFMessage``: ``world`` → ``base_link`` of the truth (a view the log derives)."""
 PLANNER_PATH = "/planner/path"
 """``nav_msgs/Path`` of the planned trajectory's knots (a view the log derives)."""
 IMU_DATA = "/imu/data"
 """The IMU's gyro and accelerometer samples (:class:`~flatfloor.messages.types.ImuSample`)."""
+
+
+def events_of(node: str) -> str:
+    """The topic a node reports its events on: ``/NODE/events``."""
+    return f"/{node}/events"

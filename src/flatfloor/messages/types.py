@@ -151,6 +151,36 @@ class PlantStats(Message):
     wheel_saturated_s: float
 
 
+
+@message("flatfloor_msgs/NodeEvents", topics.EVENTS, {"source": (), "t": ("N",), "event": ("N",)})
+@dataclass(frozen=True, slots=True)
+class NodeEvents(Message):
+    """What a node reports happened since its previous report: ``source`` its name, ``t``
+    when each happened [s], ``event`` what (one line each), both of one length."""
+
+    source: str
+    t: tuple[float, ...]
+    event: tuple[str, ...]
+
+    def to_ros(self) -> dict[str, object]:
+        """The ``flatfloor_msgs/NodeEvents`` fields."""
+        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+        return {"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": ""},
+                "source": self.source, "t": [float(v) for v in self.t],
+                "event": list(self.event)}
+
+    @classmethod
+    def from_ros(cls, r: Any) -> NodeEvents:
+        """From the decoded ``flatfloor_msgs/NodeEvents`` fields."""
+        stamp = int(r.header.stamp.sec) * 1_000_000_000 + int(r.header.stamp.nanosec)
+        return cls(stamp, str(r.source), tuple(float(v) for v in r.t),
+                   tuple(str(e) for e in r.event))
+
+    def entries(self) -> list[dict[str, object]]:
+        """The events as ``events.json`` entries: ``{"t", "source", "event"}``."""
+        return [{"t": t, "source": self.source, "event": e}
+                for t, e in zip(self.t, self.event, strict=True)]
+
 @message("sensor_msgs/Imu", topics.IMU_DATA, {"angular_velocity": (), "linear_acceleration": (2,)},
          every_sample=True)
 @dataclass(frozen=True, slots=True)

@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "TrajectoryKnot.msg"
   "Trajectory.msg"
   "PlantStats.msg"
+  "NodeEvents.msg"
   DEPENDENCIES std_msgs geometry_msgs nav_msgs
 )
 ament_package()

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
-from flatfloor.analysis.recorder import Recorder, RunStream
+from flatfloor.analysis.recorder import EventRecorder, Recorder, RunStream, event_topics
 from flatfloor.running.description import RunDescription
 from flatfloor.running.nodes import build_nodes
 from flatfloor.running.outcome import RunOutcome, run_events, run_outcome, run_stream
@@ -47,13 +48,16 @@ def run_inproc(desc: RunDescription, floor: FloorMap, on_tick: TickHook | None =
     ex = Executor()
     for node in nodes.values():
         ex.add(node)
+    # the events reported on the nodes' ports, collected after every tick
+    events = EventRecorder(event_topics(nodes.values()), math.gcd(
+        *(n.period_ns for n in nodes.values())))
+    ex.add(events)
     ex.reset(0)
     _run(ex, desc.duration_ns + 1, lambda: plant.left_floor, on_tick)
 
-    events = [e for node in (plant, mocap, nodes.get("observer")) if node is not None
-              for e in getattr(node, "events", [])]
     return run_outcome(
         desc, recorder.result(), plant.stats,
         wall_time_s=time.perf_counter() - wall0, plan_time_s=plan_time, trajectory=traj,
-        accumulated=stream.metrics, mocap_dropped=mocap.dropped, events=run_events(events),
+        accumulated=stream.metrics, mocap_dropped=mocap.dropped,
+        events=run_events(events.entries),
     )

@@ -26,6 +26,7 @@ bridge): see the README, "Running on the platform".
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import threading
@@ -37,7 +38,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from flatfloor.analysis.recorder import Recorder
+from flatfloor.analysis.recorder import EventRecorder, Recorder, event_topics
 from flatfloor.control.nodes import message_trajectory, trajectory_message
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.messages.types import Message, PlannedTrajectory
@@ -326,6 +327,9 @@ def run_simulator_lockstep(
             ex.add(_Publishing(local[name], writers, book) if local[name].outputs else local[name])
         elif name in remote:
             ex.add(remote[name])
+    # the events the nodes report on their ports, local and remote, collected every tick
+    events = EventRecorder(event_topics(ex.nodes), math.gcd(*(n.period_ns for n in ex.nodes)))
+    ex.add(events)
 
     failure: str | None = None
     status = 0
@@ -390,7 +394,6 @@ def run_simulator_lockstep(
             reports[name] = node.finish(timeout_s=0.5 if failure else 5.0)
         except NodeLost:
             reports[name] = None
-    observer_events = (reports.get("observer") or {}).get("events", [])
     result = recorder.result()
     deadlines = {name: node.deadlines.as_dict() for name, node in remote.items()}
     deadlines["simulator"] = own.as_dict()
@@ -403,7 +406,7 @@ def run_simulator_lockstep(
         "plan_time_s": plan_time,
         "plant_stats": vars(plant.stats),
         "mocap_dropped": mocap.dropped,
-        "events": run_events([*plant.events, *mocap.events, *observer_events]),
+        "events": run_events(events.entries),
         "deadlines": deadlines,
         "topics": {name: (r or {}).get("topics", {}) for name, r in reports.items()},
     }

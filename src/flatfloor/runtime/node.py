@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from flatfloor.messages.types import Message
+from flatfloor.messages import topics
+from flatfloor.messages.types import Message, NodeEvents
 
 NS_PER_S = 1_000_000_000
 MIN_TICK_NS = 1_000
@@ -72,6 +73,41 @@ class Node:
         """Advance one period at time ``t_ns`` given the latest message on each input port
         (None if nothing was published yet); return the messages to publish by port name."""
         raise NotImplementedError
+
+
+class EventSource:
+    """A mix-in for a node that reports what happened (a fault, a saturation, a rejected
+    measurement): :meth:`report` it during a step and merge :meth:`take_events` into the
+    step's outputs; the node then publishes a :class:`NodeEvents` on its ``events`` port
+    (``/NAME/events``, see :meth:`events_port`) at each step that had any. ``events`` keeps
+    every entry since the last :meth:`reset_events`."""
+
+    name: str
+
+    @staticmethod
+    def events_port(name: str) -> Port:
+        """The ``events`` output port of a node called ``name``."""
+        return Port(topics.events_of(name), NodeEvents)
+
+    def reset_events(self) -> None:
+        """Forget every event (call it from the node's ``reset``)."""
+        self.events: list[dict[str, object]] = []
+        self._pending: list[dict[str, object]] = []
+
+    def report(self, t_ns: int, what: str) -> None:
+        """Report that ``what`` happened at ``t_ns`` [ns] (one line)."""
+        entry: dict[str, object] = {"t": t_ns / NS_PER_S, "source": self.name, "event": what}
+        self.events.append(entry)
+        self._pending.append(entry)
+
+    def take_events(self, t_ns: int) -> dict[str, Message]:
+        """The ``events`` output of a step at ``t_ns``: the events reported since the last
+        one, or nothing."""
+        if not self._pending:
+            return {}
+        pending, self._pending = self._pending, []
+        return {"events": NodeEvents(t_ns, self.name, tuple(float(e["t"]) for e in pending),  # type: ignore[arg-type]
+                                     tuple(str(e["event"]) for e in pending))}
 
 
 class WiringError(ValueError):

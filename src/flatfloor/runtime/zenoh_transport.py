@@ -37,7 +37,7 @@ import numpy as np
 from flatfloor.errors import FlatfloorError
 from flatfloor.messages.registry import MESSAGES
 from flatfloor.messages.ros import decode, encode, encoder_for
-from flatfloor.messages.types import Message
+from flatfloor.messages.types import Message, NodeEvents
 from flatfloor.runtime.node import Node, Port
 
 LOOPBACK = "127.0.0.1"
@@ -502,6 +502,7 @@ class NodeHost:
             raise ValueError("a lock-step host runs exactly one node")
         self.session = session
         self.nodes = list(nodes)
+        self._events: list[dict[str, object]] = []  # what the nodes published on ``events``
         self.namespace = namespace
         self.lockstep = lockstep
         self.given = dict(given or {})
@@ -549,13 +550,15 @@ class NodeHost:
         return {
             "topics": {t: r.stats.as_dict() for t, r in self.readers.items()},
             "deadlines": {k: d.as_dict() for k, d in self.deadlines.items()},
-            "events": [e for n in self.nodes for e in getattr(n, "events", [])],
+            "events": list(self._events),
         }
 
     def _publish(self, out: Mapping[str, Message], node: Node) -> dict[str, int]:
         seqs: dict[str, int] = {}
         for port, msg in out.items():
             seqs[port] = self.writers[node.outputs[port].topic].publish(msg)
+            if isinstance(msg, NodeEvents):
+                self._events.extend(msg.entries())
         return seqs
 
     def close(self) -> None:

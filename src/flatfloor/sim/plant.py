@@ -13,7 +13,7 @@ from flatfloor.messages import topics
 from flatfloor.messages.types import Message, PlatformState, ThrusterCommand, WheelCommand
 from flatfloor.messages.types import PlantStats as PlantStatsMessage
 from flatfloor.model.platform import NX, Platform
-from flatfloor.runtime.node import NS_PER_S, Node, Port, seconds_to_ns
+from flatfloor.runtime.node import EventSource, Node, Port, seconds_to_ns
 from flatfloor.sim.actuators import ValveBank
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.kernel import advance, contact_points
@@ -40,7 +40,7 @@ class ActuatorTotals:
 
 
 
-class Plant(Node):
+class Plant(EventSource, Node):
     """Truth plant: RK4 at ``dt`` with the last commands held between ticks.
 
     Inputs ``thrusters`` (:class:`ThrusterCommand`, ``/cmd/thrusters``) and ``wheel``
@@ -65,7 +65,7 @@ class Plant(Node):
 
     Outputs: ``state`` (the truth at the end of each period) and ``stats`` (the actuators'
     running totals, :class:`~flatfloor.messages.types.PlantStats`, on ``/plant/stats``).
-    What happened (faults, wheel saturation, leaving the floor) is logged in ``events``.
+    What happened (faults, wheel saturation, leaving the floor) is reported on ``events``.
     """
 
     name = "plant"
@@ -76,6 +76,7 @@ class Plant(Node):
     outputs = {
         "state": Port(topics.TRUTH_STATE, PlatformState),
         "stats": Port(topics.PLANT_STATS, PlantStatsMessage),
+        "events": EventSource.events_port("plant"),
     }
 
     def __init__(
@@ -147,7 +148,7 @@ class Plant(Node):
         self._profile: object = None
         self._torque = 0.0
         self._open_s = self._impulse = 0.0
-        self.events: list[dict[str, object]] = []
+        self.reset_events()
         self.left_floor = False
         self._next_fault = 0
         self._wheel_saturated = False
@@ -155,10 +156,11 @@ class Plant(Node):
             self._log(t_ns, f"thruster {i} failed (from the start)")
         for i in np.flatnonzero(self.valves.stuck_open):
             self._log(t_ns, f"thruster {i} stuck open (from the start)")
-        return {"state": PlatformState(t_ns, self.x.copy()), "stats": self.stats.message(t_ns)}
+        return {"state": PlatformState(t_ns, self.x.copy()), "stats": self.stats.message(t_ns),
+                **self.take_events(t_ns)}
 
     def _log(self, t_ns: int, what: str) -> None:
-        self.events.append({"t": t_ns / NS_PER_S, "source": self.name, "event": what})
+        self.report(t_ns, what)
 
     def _apply_faults(self, t_ns: int) -> None:
         end = t_ns + self.period_ns
@@ -213,4 +215,5 @@ class Plant(Node):
         t_end = t_ns + self.period_ns
         if self.area is not None and not self.left_floor:
             self._check_floor(t_end)
-        return {"state": PlatformState(t_end, self.x.copy()), "stats": stats.message(t_end)}
+        out = {"state": PlatformState(t_end, self.x.copy()), "stats": stats.message(t_end)}
+        return out | self.take_events(t_ns) if self._pending else out

@@ -17,7 +17,7 @@ import numpy as np
 from flatfloor.config import SensorFault, SensorsConfig
 from flatfloor.messages import topics
 from flatfloor.messages.types import Message, MocapPose, PlatformState, WheelEncoder
-from flatfloor.runtime.node import Node, Port, period_from_rate, seconds_to_ns
+from flatfloor.runtime.node import EventSource, Node, Port, period_from_rate, seconds_to_ns
 from flatfloor.sim.registry import SensorSpec, register_sensor
 
 NOISE_BATCH = 256
@@ -25,7 +25,7 @@ NOISE_BATCH = 256
 per sample: numpy's generators fill an array one value after the other)."""
 
 
-class MotionCapture(Node):
+class MotionCapture(EventSource, Node):
     """Motion capture: noisy pose and twist at ``rate``, delivered ``latency`` later.
 
     Input ``state`` (:class:`PlatformState`, ``/truth/state``); output ``pose``
@@ -41,7 +41,8 @@ class MotionCapture(Node):
 
     name = "mocap"
     inputs = {"state": Port(topics.TRUTH_STATE, PlatformState)}
-    outputs = {"pose": Port(topics.MOCAP_POSE, MocapPose)}
+    outputs = {"pose": Port(topics.MOCAP_POSE, MocapPose),
+               "events": EventSource.events_port("mocap")}
 
     def __init__(self, cfg: SensorsConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
@@ -66,7 +67,7 @@ class MotionCapture(Node):
         self._noise_at = 0
         self._queue.clear()
         self.dropped = 0
-        self.events: list[dict[str, object]] = []
+        self.reset_events()
         self._announced: set[int] = set()
         return {}
 
@@ -94,9 +95,7 @@ class MotionCapture(Node):
                     what = {"dropout": "dropout", "nan": "NaN measurement",
                             "outlier": f"outlier of {f.magnitude:g} m",
                             "latency": f"latency spike to {f.magnitude:g} s"}[f.fault]
-                    self.events.append(
-                        {"t": stamp_ns / 1e9, "source": self.name, "event": f"{what} ({until})"}
-                    )
+                    self.report(stamp_ns, f"{what} ({until})")
         return active
 
     def measure(self, state: PlatformState) -> MocapPose:
@@ -146,13 +145,13 @@ class MotionCapture(Node):
             if dropped:
                 self.dropped += 1
             elif not self._queue and state.stamp_ns + latency <= t_ns:
-                return {"pose": sample}  # due now, nothing older waiting
+                return {"pose": sample, **self.take_events(t_ns)}  # due now, none waiting
             else:  # kept in delivery order (a latency spike reorders samples)
                 insort(self._queue, (state.stamp_ns + latency, sample), key=lambda e: e[0])
         out: MocapPose | None = None
         while self._queue and self._queue[0][0] <= t_ns:
             out = self._queue.pop(0)[1]
-        return {"pose": out} if out is not None else {}
+        return ({"pose": out} if out is not None else {}) | self.take_events(t_ns)
 
 
 def _corrupt(sample: MocapPose, fault: SensorFault) -> MocapPose:
