@@ -27,6 +27,12 @@ NaN), ``geometry_msgs/PoseStamped`` (→ :class:`MocapPose`, velocity NaN). For 
 :func:`tf_message` (``tf2_msgs/TFMessage`` on ``/tf``) and :func:`path_message`
 (``nav_msgs/Path``) derive the standard views (:data:`VIEWS`).
 
+For speed, the messages a run logs at every tick (and :func:`tf_message`,
+:func:`encode_references`) are encoded by the hand-written ``struct`` layouts of
+:mod:`flatfloor.messages.cdr_fast`, which write the same bytes (checked against the library's
+serializer from the ``.msg`` files by ``tests/messages/test_cdr_fast.py``); :func:`to_ros`
+stays the definition of which value goes in which field. Decoding is the library's.
+
 Encoding: CDR, little endian (the 4-byte encapsulation header ``00 01 00 00``), as ROS 2's
 ``rmw`` and MCAP's ``cdr`` message encoding. Times: ``header.stamp`` is ``stamp_ns``.
 """
@@ -46,7 +52,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 from numpy.typing import NDArray
 
 from flatfloor.errors import FlatfloorError
-from flatfloor.messages import topics
+from flatfloor.messages import cdr_fast, topics
 from flatfloor.messages.registry import MESSAGES, by_topic, spec_of
 from flatfloor.messages.schemas import SCHEMA_ENCODING, msg_definition, normalise_type, schema_text
 from flatfloor.messages.types import (
@@ -307,11 +313,22 @@ def to_ros(msg: Message) -> dict[str, Any]:
 
 
 @cache
-def encoder_for(msg_type: type[Message]) -> Callable[[Message], bytes]:
-    """The encode function of one message class (skips the dispatch of :func:`encode`)."""
+def _library_encoder_for(msg_type: type[Message]) -> Callable[[Message], bytes]:
+    """The library's encoder of one message class: its fields (:func:`to_ros`) serialised by
+    mcap_ros2 from the ``.msg`` schema."""
     fields = _to_ros_of(msg_type)
     serialize = _serializer(ros_type(msg_type))
     return lambda msg: serialize(fields(msg))
+
+
+@cache
+def encoder_for(msg_type: type[Message]) -> Callable[[Message], bytes]:
+    """The encode function of one message class (skips the dispatch of :func:`encode`): the
+    hand-written one of :mod:`flatfloor.messages.cdr_fast` where there is one (the same
+    bytes), else the library's."""
+    ros_type(msg_type)  # a KeyError for a class that is not a registered message
+    fast = cdr_fast.ENCODERS.get(msg_type)
+    return fast if fast is not None else _library_encoder_for(msg_type)
 
 
 def encode(msg: Message) -> bytes:
@@ -323,10 +340,19 @@ def encode(msg: Message) -> bytes:
     return enc(msg)
 
 
+def _library_encode_references(stamps: Sequence[int], x: NDArray[np.float64],
+                               u: NDArray[np.float64]) -> list[bytes]:
+    enc = _library_encoder_for(ReferenceState)
+    u = np.asarray(u, dtype=float)
+    rows = np.asarray(x, dtype=float)
+    return [enc(ReferenceState(int(s), row, u)) for s, row in zip(stamps, rows, strict=True)]
+
+
 def encode_references(stamps: Sequence[int], x: NDArray[np.float64], u: NDArray[np.float64]
                       ) -> list[bytes]:
     """The CDR bytes of ``ReferenceState(stamps[k], x[k], u)`` for every k, as :func:`encode`
-    gives them (a reference computed after a run, logged block by block).
+    gives them (a reference computed after a run, logged block by block; the hand-written
+    encoder of :mod:`flatfloor.messages.cdr_fast`).
 
     Parameters
     ----------
@@ -334,23 +360,25 @@ def encode_references(stamps: Sequence[int], x: NDArray[np.float64], u: NDArray[
     x : (k, 7) reference states
     u : (1 + n,) the input of every one
     """
-    enc = encoder_for(ReferenceState)
-    u = np.asarray(u, dtype=float)
-    rows = np.asarray(x, dtype=float)
-    return [enc(ReferenceState(int(s), row, u)) for s, row in zip(stamps, rows, strict=True)]
+    return cdr_fast.encode_references(stamps, x, u)
 
 
 # ----------------------------------------------------------------------------- views
 
 
-def tf_message(state: PlatformState, child_frame: str = BODY_FRAME) -> bytes:
-    """``tf2_msgs/TFMessage`` with the transform ``world`` → ``child_frame`` of a state."""
+def _library_tf_message(state: PlatformState, child_frame: str = BODY_FRAME) -> bytes:
     x0, x1, th = _floats(state.x)[:3]
     return _serializer(TF_TYPE)({"transforms": [{
         "header": _header(state.stamp_ns, WORLD_FRAME), "child_frame_id": child_frame,
         "transform": {"translation": {"x": x0, "y": x1, "z": 0.0},
                       "rotation": _yaw_rotation(th)},
     }]})
+
+
+def tf_message(state: PlatformState, child_frame: str = BODY_FRAME) -> bytes:
+    """``tf2_msgs/TFMessage`` with the transform ``world`` → ``child_frame`` of a state (the
+    hand-written encoder of :mod:`flatfloor.messages.cdr_fast`)."""
+    return cdr_fast.tf_message(state, child_frame)
 
 
 def path_message(traj: PlannedTrajectory, max_poses: int = 2000) -> bytes:
