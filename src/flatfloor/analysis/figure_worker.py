@@ -12,6 +12,7 @@ drawn in-process.
 
 from __future__ import annotations
 
+import io
 import os
 import pickle
 import signal
@@ -43,12 +44,11 @@ def _write_all(fd: int, data: bytes) -> None:
 
 def _warm_up() -> None:
     """Import what drawing needs and draw a small figure (fonts, text and path caches)."""
-    import io
-
+    # matplotlib in the forked worker only: the run's own process never imports it
     import matplotlib
 
     matplotlib.use("Agg")
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # after use("Agg"), in the worker only
 
     fig = Figure(figsize=(2, 2), layout="constrained")
     ax = fig.subplots(2, 1, sharex=True)[0]

@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from flatfloor.analysis.result import SimResult
+from flatfloor.atomic import atomic_write_with
+from flatfloor.model.se2 import wrap
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -21,7 +23,7 @@ if TYPE_CHECKING:
 def _axes(ax: Axes | None, figsize: tuple[float, float] = (6, 4)) -> Axes:
     if ax is not None:
         return ax
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # only when drawing: every run imports this module
 
     return Figure(figsize=figsize, layout="constrained").add_subplot()
 
@@ -69,7 +71,7 @@ def _series(
 
 def plot_coordinates(result: SimResult, fig: Figure | None = None) -> Figure:
     """x, y [m] and θ [deg] (unwrapped) against time, with the reference."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # only when drawing: every run imports this module
 
     fig = fig or Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
@@ -97,7 +99,7 @@ def _unwrapped(result: SimResult) -> SimResult:
 
 def plot_velocities(result: SimResult, fig: Figure | None = None) -> Figure:
     """ẋ, ẏ [m/s] and θ̇ [deg/s] against time, with the reference."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # only when drawing: every run imports this module
 
     fig = fig or Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
@@ -109,7 +111,7 @@ def plot_velocities(result: SimResult, fig: Figure | None = None) -> Figure:
 def plot_wheel(result: SimResult, fig: Figure | None = None, speed_limit: float | None = None
                ) -> Figure:
     """Wheel torque command [N m] and wheel speed (truth, raw encoder, estimate) [rad/s]."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # only when drawing: every run imports this module
 
     fig = fig or Figure(figsize=(8, 5), layout="constrained")
     ax_t, ax_w = fig.subplots(2, 1, sharex=True)
@@ -133,9 +135,7 @@ def plot_wheel(result: SimResult, fig: Figure | None = None, speed_limit: float 
 
 def plot_errors(result: SimResult, fig: Figure | None = None) -> Figure:
     """Tracking errors against time: ‖(x, y) − (x_ref, y_ref)‖ [cm] and |θ − θ_ref| [deg]."""
-    from matplotlib.figure import Figure
-
-    from flatfloor.model.se2 import wrap
+    from matplotlib.figure import Figure  # only when drawing: every run imports this module
 
     fig = fig or Figure(figsize=(8, 4.5), layout="constrained")
     ax_p, ax_h = fig.subplots(2, 1, sharex=True)
@@ -209,9 +209,7 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
                  names: Sequence[str] = RUN_FIGURES) -> list[Path]:
     """Write the run's figures (those of ``names``, of :data:`RUN_FIGURES`) as PNG into
     ``out_dir`` (created); return their paths."""
-    import matplotlib
-
-    from flatfloor.atomic import atomic_write_with
+    import matplotlib  # only when drawing: every run imports this module
 
     matplotlib.use("Agg")
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -160,7 +160,7 @@ class DaskBackend:
         self.description = f"Dask scheduler {address}"
 
     def _client(self) -> Any:
-        from distributed import Client
+        from distributed import Client  # dask only for --scheduler: local sweeps run without it
 
         try:
             return Client(self.address, timeout=self.timeout, set_as_default=False)
@@ -170,7 +170,7 @@ class DaskBackend:
             ) from None
 
     def execute(self, specs: Iterable[RunSpec]) -> Iterator[RunRecord]:
-        from distributed import as_completed
+        from distributed import as_completed  # dask only for --scheduler, as above
 
         client = self._client()
         todo = iter(specs)

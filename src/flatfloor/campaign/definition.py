@@ -44,10 +44,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
+from flatfloor._version import __version__
 from flatfloor.campaign.criteria import Criterion, parse_criterion
 from flatfloor.campaign.dispersion import Choice, Dispersion, Value, format_value, parse_dispersion
 from flatfloor.campaign.errors import CampaignError
+from flatfloor.campaign.floors import floor_for
 from flatfloor.config import (
     PLUGIN_TAG,
     ROLE_TYPES,
@@ -162,8 +165,6 @@ def run_rng(campaign_seed: int, run: int, name: str) -> np.random.Generator:
 def _raw_config(files: Sequence[str], overrides: Sequence[str]) -> dict[str, Any]:
     """The merged, unvalidated mapping that :func:`load_config` validates, layered as it
     layers it (called after it succeeded, so every file reads and every override parses)."""
-    import yaml
-
     raw: dict[str, Any] = {}
     for f in files:
         raw = merge_layer(raw, yaml.safe_load(Path(f).read_text()) or {})
@@ -304,8 +305,6 @@ class ResolvedCampaign:
         """Check every run's draws (default all N) against the config schema, and load each
         distinct floor once: a bad draw or an unreadable height map is reported before
         anything runs. (The specs are not kept: :meth:`spec` makes one again in 0.2 ms.)"""
-        from flatfloor.campaign.floors import floor_for
-
         seen: set[tuple[Any, ...]] = set()
         for i in range(self.campaign.runs) if indices is None else indices:
             f = self.spec(i).config.floor
@@ -316,8 +315,6 @@ class ResolvedCampaign:
 
     def header(self) -> dict[str, Any]:
         """The journal's first line: the fingerprint and what it is made of."""
-        from flatfloor._version import __version__
-
         return {
             "type": "campaign",
             "format": JOURNAL_FORMAT,

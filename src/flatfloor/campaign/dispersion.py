@@ -29,6 +29,7 @@ disperses element ``i`` alone. ``choice`` always picks a whole value.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from collections.abc import Sequence
@@ -36,8 +37,10 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.special import ndtr, ndtri
 
 from flatfloor.campaign.errors import CampaignError
+from flatfloor.config import SECTIONS, section_keys
 
 Value = Any
 """A dispersed value: a number, a string, a bool, None, or a list of them."""
@@ -122,8 +125,6 @@ class TruncNormal(Distribution):
     high: float
 
     def _draw(self, rng: np.random.Generator, n: int) -> list[Value]:
-        from scipy.special import ndtr, ndtri
-
         a = (self.low - self.mean) / self.std
         b = (self.high - self.mean) / self.std
         # invert on the lower tail side, where ndtr is accurate (Φ(−a) for the upper tail)
@@ -392,10 +393,6 @@ def _distribution(text: str, name: str, args: list[Value]) -> Distribution:
 
 
 def _check_key(text: str, key: str) -> None:
-    import difflib
-
-    from flatfloor.config import SECTIONS, section_keys
-
     if key == "seed":
         return
     section, field = key.split(".")

@@ -21,6 +21,11 @@ from typing import IO, Any
 
 from flatfloor.campaign.errors import CampaignError
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: the journal is not locked
+    fcntl = None  # type: ignore[assignment]
+
 __all__ = ["JOURNAL_NAME", "Journal", "RunRecord"]
 
 JOURNAL_NAME = "runs.jsonl"
@@ -93,9 +98,7 @@ def _describe(h: dict[str, Any]) -> str:
 
 
 def _lock(fh: IO[str], path: Path) -> None:
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX: no lock
+    if fcntl is None:  # pragma: no cover - not POSIX: no lock
         return
     try:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)

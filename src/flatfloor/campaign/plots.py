@@ -51,7 +51,7 @@ _LABELS = {
 def _axes(ax: Axes | None) -> Axes:
     if ax is not None:
         return ax
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # only when drawing: a sweep without figures skips it
 
     return Figure(figsize=(5, 3.5)).add_subplot()
 
@@ -138,7 +138,7 @@ def save_campaign_figures(table: CampaignTable, criteria: Sequence[Criterion],
                           folder: Path) -> list[Path]:
     """Write ``histograms.png`` and one ``scatter_<key>.png`` per dispersed key into
     ``folder`` (a key dispersed element-wise: one panel per element); return their paths."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # only when drawing: a sweep without figures skips it
 
     folder.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []

@@ -25,10 +25,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
+
+from flatfloor._version import __version__
 from flatfloor.atomic import atomic_write_text
 from flatfloor.campaign.backends import WORKER_ENVIRONMENT, Backend, LocalBackend
 from flatfloor.campaign.definition import Campaign, ResolvedCampaign, RunSpec, resolve
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
+from flatfloor.campaign.plots import SCATTER_METRICS, save_campaign_figures
+from flatfloor.campaign.report import render_summary_html
 from flatfloor.campaign.stats import CampaignTable, summarize
 from flatfloor.config import config_to_dict
 from flatfloor.io.outputs import prepare_out_dir
@@ -59,8 +64,6 @@ class CampaignReport:
 
 
 def _yaml_value(v: Any) -> str:
-    import yaml
-
     text = yaml.safe_dump(v, default_flow_style=True, width=10**6).strip()
     return text.removesuffix("...").strip()
 
@@ -88,8 +91,6 @@ def reproduce_command(resolved: ResolvedCampaign, index: int) -> str:
 
 def _notable(resolved: ResolvedCampaign, table: CampaignTable,
              summary: dict[str, Any], limit: int = 10) -> list[dict[str, Any]]:
-    from flatfloor.campaign.plots import SCATTER_METRICS
-
     why: dict[int, list[str]] = {}
     for m in SCATTER_METRICS:
         st = summary["metrics"][m]
@@ -119,8 +120,9 @@ def _remove_summaries(out: Path) -> None:
 
 
 def _progress(total: int, done: int, failed: int, description: str) -> Any:
+    # rich only when a progress bar is shown: a sweep without one never imports it
     from rich.console import Console
-    from rich.progress import (
+    from rich.progress import (  # as above
         BarColumn,
         MofNCompleteColumn,
         Progress,
@@ -208,13 +210,9 @@ def run_campaign(
     report.summary = summary
     atomic_write_text(out / "runs.csv", table.to_csv())
     if figures:
-        from flatfloor.campaign.plots import save_campaign_figures
-
         report.figures = save_campaign_figures(table, campaign.criteria, out / "figures")
     text = json.dumps(summary, indent=2, allow_nan=False, ensure_ascii=False)
     atomic_write_text(out / "summary.json", text + "\n")
-    from flatfloor.campaign.report import render_summary_html
-
     page = render_summary_html(summary, report.figures)
     atomic_write_text(out / "summary.html", page)
     return report
@@ -242,8 +240,6 @@ def _execute(backend: Backend, specs: Iterator[RunSpec], n_todo: int, journal: J
 
 def _summary(resolved: ResolvedCampaign, table: CampaignTable, backend: Backend,
              report: CampaignReport, elapsed: float) -> dict[str, Any]:
-    from flatfloor._version import __version__
-
     c = resolved.campaign
     stats = summarize(table, c.criteria, c.runs)
     computed = len(report.computed)

@@ -17,11 +17,13 @@ one-line :class:`~flatfloor.errors.ConfigError` naming the role.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
+from flatfloor.control.observer import MeasurementSync
 from flatfloor.control.roles import Controller, Modulator, Observer
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.errors import ConfigError
@@ -140,8 +142,6 @@ class ObserverNode(EventSource, Node):
         self, observer: Observer, platform: Platform, x0: NDArray[np.float64], period_ns: int,
         extra_inputs: Mapping[str, Port] | None = None,
     ) -> None:
-        from flatfloor.control.observer import MeasurementSync
-
         extra = dict(extra_inputs or {})
         clash = set(extra) & set(type(self).inputs)
         if clash:
@@ -169,8 +169,6 @@ class ObserverNode(EventSource, Node):
         """Run a copy of the observer through one prediction and one measurement update, so
         that what it compiles or loads on first use is ready before a real-time run's clock
         starts (this node is untouched; ``inputs`` is not used)."""
-        import copy
-
         twin = copy.deepcopy(self.observer)
         twin.reset(self.x0, None, 0.0)
         h = self.period_ns / NS_PER_S

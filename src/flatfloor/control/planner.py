@@ -80,6 +80,7 @@ from numpy.typing import ArrayLike, NDArray
 from flatfloor.config import FloorConfig, PlannerConfig
 from flatfloor.control.trajectory import Trajectory, write_json_atomic
 from flatfloor.errors import PlanningError
+from flatfloor.model.dynamics import casadi_xdot
 from flatfloor.model.platform import NX, Platform
 from flatfloor.model.se2 import wrap
 
@@ -267,7 +268,7 @@ class _Nlp:
         lam_x, lam_g, lam_p."""
         s = self._solvers.get(kind)
         if s is None:
-            import casadi as ca
+            import casadi as ca  # only when an NLP is solved: see _build
 
             t0 = time.perf_counter()
             opts = {
@@ -361,9 +362,9 @@ def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
 
 
 def _build(n: int, platform: Platform, r_diag: Array, cfg: PlannerConfig) -> _Nlp:
+    # casadi only when an NLP is built: importing this module (every run's processes do,
+    # planning or not) stays light
     import casadi as ca
-
-    from flatfloor.model.dynamics import casadi_xdot
 
     t0 = time.perf_counter()
     nu = platform.nu
@@ -443,9 +444,7 @@ def _build_linearised(
     the heading's influence right too (the linearisation takes ∂ẋ/∂θ at ū); a second step
     from the result fixes that (see :func:`_linearised_start`).
     """
-    import casadi as ca
-
-    from flatfloor.model.dynamics import casadi_xdot
+    import casadi as ca  # only when an NLP is built: see _build
 
     nu = platform.nu
     free, pairs = _thruster_pairs(platform, r_diag)

@@ -71,6 +71,8 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flatfloor.control.modulators import MODULATORS, builtin_modulator
+from flatfloor.control.tvlqr import TVLQR, tvlqr
 from flatfloor.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -186,14 +188,10 @@ _NAME = re.compile(r"^(?P<where>[^:]+):(?P<cls>[A-Za-z_][A-Za-z0-9_]*)$")
 
 
 def _builtin_modulators() -> dict[str, type]:
-    from flatfloor.control.modulators import MODULATORS
-
     return dict(MODULATORS)
 
 
 def _builtin_modulator(type_name: str) -> type | None:
-    from flatfloor.control.modulators import builtin_modulator
-
     return builtin_modulator(type_name)
 
 
@@ -300,8 +298,6 @@ def _builder(role: Role, cls: type) -> Callable[..., Any] | None:
 
 def _special_builders() -> dict[type, Callable[..., Any]]:
     """Built-in classes that are designed by a function rather than constructed."""
-    from flatfloor.control.tvlqr import TVLQR, tvlqr
-
     return {TVLQR: tvlqr}
 
 

@@ -28,6 +28,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flatfloor.atomic import atomic_write
+from flatfloor.model.dynamics import state_derivative
+
 if TYPE_CHECKING:
     from flatfloor.model.platform import Platform
 
@@ -89,8 +92,6 @@ class Trajectory:
         t : shape (N,) [s]; x : shape (N, 7); u : shape (N, nu)
         platform : the model whose :func:`flatfloor.model.dynamics.xdot` gives ``dx``
         """
-        from flatfloor.model.dynamics import state_derivative
-
         xa = np.asarray(x, dtype=float)
         ua = np.asarray(u, dtype=float)
         if xa.ndim != 2 or ua.ndim != 2 or ua.shape[1] != platform.nu:
@@ -324,6 +325,4 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
     ------
     OSError : the folder does not exist or cannot be written.
     """
-    from flatfloor.atomic import atomic_write
-
     atomic_write(Path(path), lambda f: (json.dump(data, f, allow_nan=False), f.write("\n")))

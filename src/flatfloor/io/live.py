@@ -30,7 +30,7 @@ class LiveViewError(FlatfloorError):
 def foxglove_available() -> bool:
     """True if the ``live`` extra (foxglove-sdk) is installed."""
     try:
-        import foxglove  # noqa: F401
+        import foxglove  # noqa: F401 - the optional extra 'live', looked for only
     except ImportError:
         return False
     return True
@@ -52,8 +52,8 @@ class LiveView:
     def __init__(self, port: int = DEFAULT_PORT, speed: float = 1.0,
                  name: str = "flatfloor") -> None:
         try:
-            import foxglove
-            from foxglove import Capability
+            import foxglove  # the optional extra 'live': only when a live view starts
+            from foxglove import Capability  # the same optional extra
         except ImportError:
             raise LiveViewError(
                 "--live needs the optional extra 'live': pip install 'flatfloor[live]'"

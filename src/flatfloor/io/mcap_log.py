@@ -25,8 +25,10 @@ publish time is the message's own stamp.
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import platform as _platform
+import struct
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -35,6 +37,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+import yaml
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from flatfloor._version import __version__
 from flatfloor.errors import FlatfloorError
@@ -73,13 +81,11 @@ class LogError(FlatfloorError):
 
 def versions() -> dict[str, str]:
     """Versions of what made a run: flatfloor, python, numpy, scipy, casadi, mcap."""
-    from importlib import metadata
-
     out = {"flatfloor": __version__, "python": _platform.python_version()}
     for dist in ("numpy", "scipy", "casadi", "mcap"):
         try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
 
@@ -128,8 +134,6 @@ class McapLog:
 
     def __init__(self, path: str | Path, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  compression: str = "zstd") -> None:
-        from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
-
         kinds = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
         if compression not in kinds:
             raise ValueError(f"unsupported MCAP compression {compression!r}")
@@ -422,8 +426,6 @@ class TopicLogger:
 def start_metadata(config: Mapping[str, Any], scenario: str, argv: list[str] | None = None
                    ) -> dict[str, dict[str, str]]:
     """The metadata records a run's log starts with (``flatfloor`` and ``config``)."""
-    import yaml
-
     info = versions()
     info.update(scenario=scenario, command=" ".join(argv if argv is not None else sys.argv),
                 created_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
@@ -489,11 +491,6 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
     LogError : not a file, not MCAP, cut off inside a record, or a message that does not
         decode as its schema says
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Footer, Metadata, Schema
-    from mcap.records import Message as McapMessage
-    from mcap.stream_reader import StreamReader
-
     path = Path(path)
     if path.is_dir():
         hint = f" (did you mean {path / 'log.mcap'}?)" if (path / "log.mcap").is_file() else ""
@@ -579,8 +576,6 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
 
 def _ends_inside_a_record(path: Path) -> bool:
     """True if the last record of an MCAP without footer is cut off."""
-    import struct
-
     size = path.stat().st_size
     with open(path, "rb") as f:
         f.seek(8)

@@ -27,11 +27,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import yaml
 from numpy.typing import NDArray
+from PIL import Image
 
+from flatfloor.analysis.figures import plot_thrusters, save_figures
 from flatfloor.analysis.metrics import METRIC_KEYS, compute_metrics
 from flatfloor.analysis.result import SimResult
+from flatfloor.atomic import atomic_write, atomic_write_with
+from flatfloor.config import Config, build_config
 from flatfloor.errors import FlatfloorError
+from flatfloor.io.mcap_log import LogData, TopicData, read_log
+from flatfloor.io.outputs import write_json
 from flatfloor.messages.topics import (
     CMD_THRUSTERS,
     CMD_WHEEL,
@@ -53,11 +60,11 @@ from flatfloor.messages.types import (
     WheelCommand,
     WheelEncoder,
 )
+from flatfloor.model.se2 import wrap
+from flatfloor.sim.floor import load_floor
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
-
-    from flatfloor.io.mcap_log import LogData, TopicData
 
 FIGURE_NAMES = ("ground_track", "coordinates", "velocities", "wheel", "thrusters")
 
@@ -152,8 +159,6 @@ def _config_model(config: dict[str, Any] | None) -> Any:
     ``floor``) are validated; the others are left at their defaults, so that a log whose
     other sections this version no longer reads (e.g. a ``modulator:`` with the keys of
     every type) still gives its own platform."""
-    from flatfloor.config import Config, build_config
-
     if config is None:
         return Config()
     raw = {k: v for k, v in config.items() if k in ("platform", "floor")}
@@ -332,8 +337,6 @@ def metrics_from_log(log: LogData, result: SimResult, extra: dict[str, Any],
 
 def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
     """A :class:`ReportRun` from an MCAP log (of a run, or a recording of the platform)."""
-    from flatfloor.io.mcap_log import read_log
-
     log = read_log(path)
     result, extra = result_from_log(log)
     config = log.config()
@@ -358,8 +361,6 @@ def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    from flatfloor.atomic import atomic_write_with
-
     atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     return path
 
@@ -367,10 +368,11 @@ def _save(fig: Figure, path: Path) -> Path:
 def comparison_figures(runs: Sequence[ReportRun], out_dir: Path) -> dict[str, Path]:
     """Figures with the runs overlaid: ground track, coordinates, tracking errors, wheel and
     thruster firings. Returns name → PNG path."""
+    # matplotlib only when a figure is drawn: the report's reader stays light
     import matplotlib
 
     matplotlib.use("Agg")
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # after use("Agg"), for the same reason
 
     out_dir.mkdir(parents=True, exist_ok=True)
     colors = ("C0", "C3", "C2", "C4")
@@ -414,8 +416,6 @@ def comparison_figures(runs: Sequence[ReportRun], out_dir: Path) -> dict[str, Pa
 
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax_xy, ax_th = fig.subplots(2, 1, sharex=True)
-    from flatfloor.model.se2 import wrap
-
     for k, run in enumerate(runs):
         r, c = run.result, colors[k % 4]
         d = r.x[:, :3] - r.x_ref[:, :3]
@@ -447,8 +447,6 @@ def comparison_figures(runs: Sequence[ReportRun], out_dir: Path) -> dict[str, Pa
 
     fig = Figure(figsize=(8, 1.2 + 1.6 * len(runs)), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(runs), 1, sharex=True))
-    from flatfloor.analysis.figures import plot_thrusters
-
     for ax, run in zip(axes, runs, strict=True):
         plot_thrusters(run.result, ax)
         ax.set_title(f"thruster firings: {run.label}", fontsize=9)
@@ -469,10 +467,6 @@ def floor_image(config: dict[str, Any] | None, px_per_m: float = 20.0, upsample:
     The height is evaluated every 1/``px_per_m`` m (the map is smooth over centimetres) and
     the image upsampled ``upsample`` times (bicubic). ``floor``: the
     :class:`~flatfloor.sim.floor.FloorMap` if it is loaded already."""
-    from PIL import Image
-
-    from flatfloor.sim.floor import load_floor
-
     cfg = _config_model(config)
     if cfg.floor.map == "flat":
         return None
@@ -615,8 +609,6 @@ def metrics_table_html(runs: Sequence[ReportRun]) -> str:
 
 
 def _config_yaml(config: dict[str, Any] | None) -> str:
-    import yaml
-
     if config is None:
         return "(the log holds no configuration)"
     return yaml.safe_dump(config, sort_keys=False, allow_unicode=True)
@@ -717,10 +709,6 @@ def write_report(runs: Sequence[ReportRun], out_dir: str | Path) -> dict[str, Pa
     ``metrics_2.json`` … the others'. Every file is written to a temporary name and renamed.
     Returns name → path of what was written.
     """
-    from flatfloor.analysis.figures import save_figures
-    from flatfloor.atomic import atomic_write
-    from flatfloor.io.outputs import write_json
-
     out = Path(out_dir)
     fig_dir = out / "figures"
     written: dict[str, Path] = {}

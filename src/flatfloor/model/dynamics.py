@@ -101,7 +101,7 @@ def jacobians(
 
 def casadi_xdot(x: Any, u: Any, p: Platform) -> Any:
     """ẋ on CasADi symbols (SX or MX column vectors), as a (7, 1) expression."""
-    import casadi as ca
+    import casadi as ca  # only for the planner's NLP: the simulation runs without casadi
 
     return ca.vertcat(
         *state_derivative(

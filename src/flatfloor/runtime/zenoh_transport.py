@@ -23,6 +23,7 @@ process, :class:`RemoteNode` calls it from the simulator's executor.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import socket
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import zenoh
 
 from flatfloor.errors import FlatfloorError
 from flatfloor.messages.registry import MESSAGES
@@ -90,8 +92,6 @@ def session_config(
 ) -> Any:
     """A Zenoh config: ``mode`` ("client", "peer" or "router"), multicast and gossip
     scouting off, listening and connecting on exactly the endpoints given."""
-    import zenoh
-
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
@@ -106,8 +106,6 @@ def open_session(
 ) -> Any:
     """Open a Zenoh session (see :func:`session_config`); a one-line
     :class:`TransportError` if it cannot be opened."""
-    import zenoh
-
     try:
         return zenoh.open(session_config(mode, listen, connect))
     except Exception as e:  # zenoh raises ZError with the reason (and where in its source)
@@ -251,8 +249,6 @@ class TopicReader:
         stamp_offset_ns: int = 0,
         capacity: int = 256,
     ) -> None:
-        import zenoh
-
         self.topic = topic
         self.key = topic_key(topic, namespace)
         self.type = msg_type
@@ -341,8 +337,6 @@ class TopicWriter:
         namespace: str = "",
         stamp_offset_ns: int = 0,
     ) -> None:
-        import zenoh
-
         self.topic = topic
         self.key = topic_key(topic, namespace)
         self.type = msg_type
@@ -453,8 +447,6 @@ def warm_up(nodes: list[Node], given: Mapping[str, Message] | None = None) -> No
     trajectory) is ready before a real-time run's clock starts: the node's own
     ``warm_up(inputs)`` if it has one, else a step of a copy of it with no inputs. The nodes'
     behaviour is unchanged."""
-    import copy
-
     inputs = dict(given or {})
     for node in nodes:
         try:
@@ -575,8 +567,6 @@ class NodeHost:
         """Declare the node's control queryables, ``_flatfloor/<node>/describe`` (answered at
         once, from Zenoh's thread) and ``_flatfloor/<node>/tick`` (answered by
         :meth:`serve_lockstep`): from now on the simulator can find the node."""
-        import zenoh
-
         name = self.node.name
         description = pack_json(self.describe())
 

@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from PIL import Image
 
 from flatfloor.errors import FloorMapError
 
@@ -331,8 +332,10 @@ def _build_kernel() -> Callable[..., tuple[float, float, float]]:
     """Compile-on-demand: register the shared helpers with numba and jit the kernel."""
     global _KERNEL
     if _KERNEL is None:
+        # numba only when the kernel is compiled: loading a map (a report, a sweep's checks)
+        # stays without it
         import numba
-        from numba.extending import register_jitable
+        from numba.extending import register_jitable  # as above: only when compiling
 
         register_jitable(_cubic_weights)
         register_jitable(_patch_sum)
@@ -675,8 +678,6 @@ def _read_png(path: Path) -> tuple[NDArray[np.float64], int]:
     n = width
     if n < 3 or (n - 1) & (n - 2) != 0:
         raise FloorMapError(f"{name}: is {width}×{height} px; the side must be 2^N+1 px, e.g. 513")
-
-    from PIL import Image
 
     try:
         with Image.open(path) as img:
