@@ -98,3 +98,10 @@ def test_a_new_scenario_is_one_file(tmp_path: Path) -> None:
         assert "zz_probe_square" in listed.stdout
     finally:
         module.unlink()
+
+
+def test_the_design_document_describes_every_registered_scenario():
+    design = (PACKAGE.parents[2] / "docs" / "design.md").read_text()
+    section = design.split("## 5. Scenarios", 1)[1].split("\n## ", 1)[0]
+    missing = [n for n in registry.names() if f"`{n}`" not in section]
+    assert not missing, f"docs/design.md §5 does not describe {missing}"
