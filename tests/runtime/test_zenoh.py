@@ -177,10 +177,16 @@ def test_the_circle_over_zenoh_is_the_in_process_run_bit_for_bit(tmp_path, capsy
     assert (runs["zenoh"] / "log.mcap").stat().st_size > 10_000
 
 
+def _default_sigint() -> None:
+    # Ctrl-C at a terminal reaches a process whose SIGINT is at its default; a test runner
+    # started in the background (nohup, `cmd &` in a script) passes SIGINT on ignored
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(*args):
     return subprocess.Popen(
         [sys.executable, "-m", "flatfloor.cli", *args], cwd=ROOT,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
     )
 
 
