@@ -163,10 +163,12 @@ _POSE_SLOTS = tuple(6 * i + j for i in (0, 1, 5) for j in (0, 1, 5))
 places hold (vx, vy, wz) in the twist's (vx, vy, vz, wx, wy, wz)."""
 
 
-def _estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], list[float]]:
+def estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], list[float]]:
     """Odometry's 6 × 6 pose and twist covariances from the 7 × 7 state covariance (row-major
-    list), as :mod:`flatfloor.messages.ros` computes them (the same operations, in the same
-    order)."""
+    list): the (x, y, θ) block, and the (ẋ, ẏ, θ̇) block rotated into the body frame,
+    R P Rᵀ with R = [[c, s, 0], [−s, c, 0], [0, 0, 1]] (written out: this runs every tick).
+    Both encoders of ``StateEstimate`` (this module's and the library path of
+    :mod:`flatfloor.messages.ros`) use it."""
     pose = [0.0] * 36
     for slot, k in zip(_POSE_SLOTS, (0, 1, 2, 7, 8, 9, 14, 15, 16), strict=True):
         pose[slot] = p[k]
@@ -212,7 +214,7 @@ def _enc_state_estimate(m: StateEstimate) -> bytes:
     p = np.asarray(m.covariance, dtype=float).ravel().tolist()
     px, py, th, vx, vy, om = x[:6]
     c, s = math.cos(th), math.sin(th)
-    pose_cov, twist_cov = _estimate_covariances(th, p)
+    pose_cov, twist_cov = estimate_covariances(th, p)
     sec, nsec = divmod(int(m.stamp_ns), _NS)
     return _STATE_ESTIMATE.pack(
         _ENCAPSULATION, sec, nsec, _NW, _W, _NB, _B,

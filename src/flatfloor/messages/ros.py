@@ -162,36 +162,6 @@ def _yaw_rotation(theta: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * theta), "w": math.cos(0.5 * theta)}
 
 
-_POSE_SLOTS = tuple(6 * i + j for i in (0, 1, 5) for j in (0, 1, 5))
-"""Odometry's covariance entries of (x, y, yaw) in (x, y, z, roll, pitch, yaw); the same
-places hold (vx, vy, wz) in the twist's (vx, vy, vz, wx, wy, wz)."""
-
-
-def _estimate_covariances(theta: float, p: list[float]) -> tuple[list[float], list[float]]:
-    """Odometry's 6 × 6 pose and twist covariances from the 7 × 7 state covariance (row-major
-    list): the (x, y, θ) block, and the (ẋ, ẏ, θ̇) block rotated into the body frame,
-    R P Rᵀ with R = [[c, s, 0], [−s, c, 0], [0, 0, 1]] (written out: this runs every tick)."""
-    pose = [0.0] * 36
-    for slot, k in zip(_POSE_SLOTS, (0, 1, 2, 7, 8, 9, 14, 15, 16), strict=True):
-        pose[slot] = p[k]
-    c, s = math.cos(theta), math.sin(theta)
-    xx, xy, xw = p[24], p[25], p[26]
-    yx, yy, yw = p[31], p[32], p[33]
-    wx, wy, ww = p[38], p[39], p[40]
-    cc, ss, cs = c * c, s * s, c * s
-    twist = [0.0] * 36
-    twist[0] = cc * xx + cs * (xy + yx) + ss * yy
-    twist[1] = -cs * xx + cc * xy - ss * yx + cs * yy
-    twist[5] = c * xw + s * yw
-    twist[6] = -cs * xx - ss * xy + cc * yx + cs * yy
-    twist[7] = ss * xx - cs * (xy + yx) + cc * yy
-    twist[11] = -s * xw + c * yw
-    twist[30] = c * wx + s * wy
-    twist[31] = -s * wx + c * wy
-    twist[35] = ww
-    return pose, twist
-
-
 def _odometry(stamp: int, x: list[float], pose_cov: list[float], twist_cov: list[float]
               ) -> dict[str, Any]:
     """``nav_msgs/Odometry`` of a state (a list): ``world`` → ``base_link``, the twist in
@@ -219,7 +189,7 @@ def _platform_state_fields(m: PlatformState) -> dict[str, Any]:
 def _state_estimate_fields(m: StateEstimate) -> dict[str, Any]:
     x = np.asarray(m.x, dtype=float).tolist()
     p = np.asarray(m.covariance, dtype=float).ravel().tolist()
-    pose_cov, twist_cov = _estimate_covariances(x[2], p)
+    pose_cov, twist_cov = cdr_fast.estimate_covariances(x[2], p)
     return {"odometry": _odometry(m.stamp_ns, x, pose_cov, twist_cov), "state": _planar(x),
             "covariance": p}
 
