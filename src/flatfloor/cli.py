@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
+import traceback
 from collections.abc import Sequence
 
 from flatfloor.scenarios import registry
@@ -19,6 +22,11 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="override one config key, e.g. --set plant.mass=225 (value parsed as YAML)",
     )
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+
+
+def _overwrite(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier result in --out (only once the new one is complete)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--floor", metavar="flat|default|PATH.png",
                      help="floor height map (sets floor.map)")
     run.add_argument("--seed", type=int, help="random seed (sets seed)")
-    run.add_argument("--out", default="out/run", metavar="DIR", help="output folder")
+    run.add_argument("--out", metavar="DIR",
+                     help="output folder (default: a new out/SCENARIO-YYYYmmdd-HHMMSS)")
+    _overwrite(run)
     from flatfloor.commands.run import add_run_output_options
 
     add_run_output_options(run)
@@ -69,10 +79,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is (as Ctrl-C is), so that every command cleans up
+    and keeps what ran as it does on Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+EXIT_STATUS = {"ok": 0, "fault": 1, "bad input": 2, "interrupted": 130, "terminated": 143}
+"""The exit statuses (README, "Faults and bad input"): 1 a fault while running (a module
+failed, a node was lost, the system refused a write, e.g. a full disk), 2 a bad input, 130
+Ctrl-C, 143 SIGTERM."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (:data:`EXIT_STATUS`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _dispatch(parser, args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from flatfloor.errors import FlatfloorError
 
     try:
@@ -98,12 +134,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_node(args)
     except FlatfloorError as e:
         if args.debug:
-            raise
+            traceback.print_exc()
         print(f"flatfloor: error: {e}", file=sys.stderr)
         return e.exit_status
+    except OSError as e:  # the system refused: a full disk, a folder that went away, …
+        if args.debug:
+            traceback.print_exc()
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"flatfloor: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_STATUS["fault"]
+    except Terminated:
+        print("flatfloor: terminated", file=sys.stderr)
+        return EXIT_STATUS["terminated"]
     except KeyboardInterrupt:
         print("flatfloor: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_STATUS["interrupted"]
     parser.error(f"unknown command {args.command}")
     return 2
 

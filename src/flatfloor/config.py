@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar, get_args
 
 import numpy as np
-import yaml
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -47,6 +46,7 @@ from pydantic import (
     model_validator,
 )
 
+from flatfloor import yaml12
 from flatfloor.errors import ConfigError
 from flatfloor.model.platform import ESA_LAYOUT, Platform
 
@@ -141,7 +141,7 @@ class PlatformConfig(Section):
         """The :class:`~flatfloor.model.platform.Platform` this section describes.
 
         For a ``plant:`` section the per-thruster force scales, direction (angle) errors and
-        position errors are applied to the geometry.
+        position errors are applied to the geometry, and the centre of mass is offset.
         """
         specs = self.thruster_specs()
         pos = np.array([s[0] for s in specs], dtype=float).reshape(-1, 2)
@@ -160,11 +160,13 @@ class PlatformConfig(Section):
         offset = getattr(self, "thruster_position_error", None)
         if offset is not None:
             pos = pos + np.asarray(offset, dtype=float).reshape(-1, 2)
+        com = getattr(self, "com_offset", (0.0, 0.0))
         return Platform(
             mass=self.mass, inertia=self.inertia, wheel_inertia=self.wheel_inertia,
             radius=self.radius, positions=pos, directions=dirs, forces=forces,
             wheel_torque_limit=self.wheel_torque_limit,
             wheel_speed_limit=self.wheel_speed_limit, pad_radius=self.pad_radius,
+            com_offset=np.array(com, dtype=float),
         )
 
 
@@ -187,8 +189,69 @@ class SensorFault(Section):
     )
 
 
+class AirBearingConfig(Section):
+    """Residual forces of the air bearings on the truth plant (all zero: none)."""
+
+    force: Vec2 = Field(
+        (0.0, 0.0), description="constant force, body frame, through the centre of mass [N]"
+    )
+    torque: Finite = Field(0.0, description="constant torque about the centre of mass [N m]")
+    damping: NonNegative = Field(
+        0.0, description="viscous force -c v on the centre of mass's velocity [N s/m]"
+    )
+    angular_damping: NonNegative = Field(
+        0.0, description="viscous torque -c dθ/dt on the body [N m s/rad]"
+    )
+
+
+class GasConfig(Section):
+    """The thrusters' cold-gas supply: a tank, a regulator with droop, blow-down.
+
+    Off (``enabled: false``, the default) the supply is ideal: every open thruster gives its
+    nominal thrust and the plant's mass stays fixed; the tank's keys and ``isp`` still give
+    the metrics ``gas_used_kg`` and ``endurance_s``."""
+
+    enabled: Annotated[bool, Field(strict=True)] = Field(
+        False, description="the supply acts on the plant: droop, blow-down, mass and inertia"
+    )
+    isp: Positive = Field(
+        60.0, description="specific impulse of the gas [s] (nitrogen cold gas at ambient "
+        "back-pressure); gas used = impulse / (isp g0)"
+    )
+    volume: Positive = Field(0.018, description="tank volume [m^3]")
+    fill_pressure: Positive = Field(2.0e7, description="tank pressure when filled [Pa]")
+    fill_temperature: Positive = Field(293.15, description="gas temperature when filled [K]")
+    gas_constant: Positive = Field(
+        296.8, description="specific gas constant [J/(kg K)] (nitrogen); ideal gas"
+    )
+    law: Literal["isothermal", "adiabatic"] = Field(
+        "isothermal", description="tank law: p ∝ m (isothermal) or p ∝ m^gamma (adiabatic)"
+    )
+    gamma: Annotated[float, Field(strict=True, gt=1), AfterValidator(_finite)] = Field(
+        1.4, description="ratio of specific heats (adiabatic law) [-]"
+    )
+    regulator_pressure: Positive = Field(
+        8.0e5, description="regulated pressure with one valve open, at which a thruster "
+        "gives its nominal thrust [Pa]"
+    )
+    droop: NonNegative = Field(
+        0.02, description="fall of the regulated pressure per valve open beyond the first, "
+        "as a fraction of regulator_pressure [-]"
+    )
+    empty_pressure: Positive = Field(
+        1.0e5, description="tank pressure at which no more gas flows: the tank is empty [Pa]"
+    )
+    gyration_radius: NonNegative = Field(
+        0.2, description="radius of gyration of the gas about the centre of mass [m]: the "
+        "inertia falls by (gas used) × radius^2"
+    )
+
+
 class PlantConfig(PlatformConfig):
-    """The truth plant: the platform's keys (defaulting to ``platform``) plus model errors."""
+    """The truth plant: the platform's keys (defaulting to ``platform``) plus model errors.
+
+    ``mass`` is then the mass with the gas tank as filled, and ``inertia`` is about the
+    centre of mass (``com_offset`` from the geometric centre)."""
 
     thruster_force_scale: list[Positive] | None = None
     thruster_angle_error_deg: list[Finite] | None = None
@@ -203,10 +266,70 @@ class PlantConfig(PlatformConfig):
     fault_schedule: list[ThrusterFault] = Field(
         default_factory=list, description="thruster faults during the run"
     )
+    com_offset: Vec2 = Field(
+        (0.0, 0.0), description="centre of mass from the geometric centre, body frame [m]: "
+        "it moves the thrusters' lever arms and the pads' shares of the weight"
+    )
+    wheel_motor_time_constant: NonNegative = Field(
+        0.0, description="the wheel motor's torque follows its (limited) command as a "
+        "first-order lag with this time constant [s]; 0: at once"
+    )
+    air_bearing: AirBearingConfig = AirBearingConfig()
+    gas: GasConfig = GasConfig()
+
+
+FLOOR_MAX_SIDE_PX = 2049
+"""The finest grid a floor with roughness or joints is sampled on: at most this many points
+per side of ``floor.size`` (2049: 4.4 mm over 9 m, 34 MB of spline coefficients)."""
+
+FLOOR_SAMPLES_PER_FEATURE = 4
+"""Grid points at least per roughness correlation length and per joint width: the spline of
+the samples then follows the feature (a Gaussian correlation sampled 4 times per length keeps
+its spectrum to e^-39 at the grid's Nyquist wavenumber)."""
+
+
+class FloorRoughness(Section):
+    """Seeded roughness added to the floor: a stationary Gaussian random field of heights
+    with correlation ``rms² · exp(−r² / correlation_length²)`` at a distance r."""
+
+    rms: Positive = Field(description="root-mean-square height of the roughness [m]")
+    correlation_length: Positive = Field(
+        description="distance at which the heights' correlation falls to 1/e [m]"
+    )
+    seed: Annotated[int, Field(strict=True, ge=0)] = Field(
+        0, description="seed of the field (independent of the run's seed)"
+    )
+
+
+class FloorJoint(Section):
+    """A joint between floor panels along the segment ``start`` → ``end`` (world frame,
+    seen from above). ``height`` is the floor's rise, positive up: for ``profile: step`` the
+    floor on the left of start → end is ``height`` above the floor on its right; for
+    ``profile: groove`` the floor on the joint's line is ``height`` above its surroundings
+    (a groove has height < 0, a raised seam height > 0). The rise is spread over ``width``
+    across the line (a C² profile), and fades out over ``width`` beyond the two ends."""
+
+    start: Vec2 = Field(description="one end of the joint's line (x, y) [m]")
+    end: Vec2 = Field(description="the other end (x, y) [m]")
+    height: Finite = Field(description="rise of the floor across the joint [m], positive up")
+    width: Positive = Field(
+        description="width of the transition across the line [m] (about a pad's diameter: "
+        "an air bearing averages the floor over its face)"
+    )
+    profile: Literal["step", "groove"] = Field(
+        "step", description="step: one side higher; groove: a dip (or seam) along the line"
+    )
+
+    @model_validator(mode="after")
+    def _has_length(self) -> FloorJoint:
+        if math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]) < 1e-9:
+            raise ValueError("start and end must differ")
+        return self
 
 
 class FloorConfig(Section):
-    """The floor: a Gazebo-style height map, or perfectly flat."""
+    """The floor: a Gazebo-style height map, or perfectly flat, plus optional seeded
+    roughness and joints between panels (both off by default)."""
 
     map: str = Field("flat", description="'flat', 'default' or a path to a PNG height map")
     size: Positive | Vec2 = Field(9.0, description="side of the map [m], or (x, y) sides")
@@ -215,6 +338,14 @@ class FloorConfig(Section):
     )
     area: Vec2 = Field((4.8, 9.0), description="usable floor (x, y) extent, centred [m]")
     contact: Literal["pads", "single"] = "pads"
+    roughness: FloorRoughness | None = Field(
+        None, description="seeded roughness added to the map (rms [m], correlation_length "
+        "[m], seed); default none"
+    )
+    joints: list[FloorJoint] = Field(
+        default_factory=list, description="steps or grooves between floor panels "
+        "(start, end [m], height [m], width [m], profile); default none"
+    )
 
     @field_validator("area")
     @classmethod
@@ -222,6 +353,25 @@ class FloorConfig(Section):
         if min(v) <= 0:
             raise ValueError("both sides must be positive")
         return v
+
+    @model_validator(mode="after")
+    def _features_resolvable(self) -> FloorConfig:
+        side = max(self.size) if isinstance(self.size, tuple) else self.size
+        finest = FLOOR_SAMPLES_PER_FEATURE * side / (FLOOR_MAX_SIDE_PX - 1)
+        features = [("roughness.correlation_length", self.roughness.correlation_length)
+                    ] if self.roughness is not None else []
+        features += [(f"joints.{i}.width", j.width) for i, j in enumerate(self.joints)]
+        for key, length in features:
+            if length < finest:
+                raise ValueError(
+                    f"{key} {length!r} m is finer than a {FLOOR_MAX_SIDE_PX}-point grid over "
+                    f"{side!r} m resolves: it must be at least {finest:.4g} m")
+        return self
+
+    @property
+    def featured(self) -> bool:
+        """True when roughness or joints are added to the map."""
+        return self.roughness is not None or bool(self.joints)
 
 
 class ImuConfig(Section):
@@ -251,6 +401,17 @@ class SensorsConfig(Section):
     sigma_wheel: NonNegative = Field(0.1, description="wheel encoder noise [rad/s]")
     fault_schedule: list[SensorFault] = Field(
         default_factory=list, description="motion-capture faults during the run"
+    )
+    marker_offset: Vec2 = Field(
+        (0.0, 0.0), description="the point the motion capture tracks, from the geometric "
+        "centre, body frame [m]"
+    )
+    frame_rotation_deg: Finite = Field(
+        0.0, description="the capture frame's rotation from the floor frame [deg]: it "
+        "reports R(angle) p + frame_offset for a floor point p, heading + angle"
+    )
+    frame_offset: Vec2 = Field(
+        (0.0, 0.0), description="the floor origin in the capture frame [m]"
     )
     imu: ImuConfig = ImuConfig()
 
@@ -326,8 +487,13 @@ ControllerConfig = TVLQRConfig
 """The ``controller:`` section of the default type (the built-in time-varying LQR)."""
 
 
+MAX_KNOTS = 2001
+"""The most knots a plan may have: 2001 knots take ~7 s and 0.5 GB on a 2-core machine (the
+NLP grows linearly; 10⁴ knots would take minutes and ~2 GB)."""
+
+
 class PlannerConfig(Section):
-    knots: Annotated[int, Field(strict=True, ge=3)] = 41
+    knots: Annotated[int, Field(strict=True, ge=3, le=MAX_KNOTS)] = 41
     r: list[NonNegative] | None = Field(None, description="diagonal of R; default identity")
     max_speed: Positive = Field(1.0, description="[m/s]")
     max_angular_rate_deg: Positive = Field(30.0, description="[deg/s]")
@@ -664,7 +830,7 @@ class ScenarioConfig(Section):
     states: Annotated[int, Field(strict=True, ge=3)] = Field(
         40, description="circle: states on the lap (semicircle: the first half of them)"
     )
-    laps: Annotated[int, Field(strict=True, ge=1)] = Field(
+    laps: Annotated[int, Field(strict=True, ge=1, le=100_000)] = Field(
         1, description="circle: laps (the one-lap plan repeated; for long runs)"
     )
     line_from: Vec2 = Field((0.0, 1.5), description="line: start at rest [m]")
@@ -700,7 +866,8 @@ class RuntimeConfig(Section):
 
 
 class SimConfig(Section):
-    dt: Positive = Field(0.001, description="physics step [s]")
+    dt: Positive = Field(0.001, description="physics step [s]: 1 µs to 1 ms, a whole number "
+                         "of nanoseconds")
     runtime: RuntimeConfig = RuntimeConfig()
 
     @field_validator("dt")
@@ -708,6 +875,10 @@ class SimConfig(Section):
     def _fine_enough(cls, v: float) -> float:
         if v > 0.001 + 1e-15:
             raise ValueError("must be 0.001 s (1 kHz) or finer")
+        if v < 1e-6 - 1e-18:
+            raise ValueError("must be 1e-06 s (1 MHz) or coarser")
+        if abs(v * 1e9 - round(v * 1e9)) > 1e-6:
+            raise ValueError("must be a whole number of nanoseconds")
         return v
 
 
@@ -740,18 +911,9 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read config ({e.strerror or e})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(e, "problem", None) or "invalid YAML"
-        raise ConfigError(f"{path}{where}: {problem}") from None
+def read_config_file(path: Path) -> dict[str, Any]:
+    """A config file's mapping, read safely (:mod:`flatfloor.yaml12`); {} if it is empty."""
+    data = yaml12.load_file(path)
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -766,9 +928,9 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not sep or not key or any(not part for part in key.split(".")):
         raise ConfigError(f"--set {text!r}: expected KEY=VALUE, e.g. platform.mass=220")
     try:
-        parsed = yaml.safe_load(value) if value.strip() else None
-    except yaml.YAMLError:
-        raise ConfigError(f"--set {key}: the value {value!r} is not valid YAML") from None
+        parsed = yaml12.loads(value, f"--set {key}") if value.strip() else None
+    except ConfigError as e:
+        raise ConfigError(f"--set {key}: the value {value!r} is not valid YAML ({e})") from None
     return key.split("."), parsed
 
 
@@ -946,6 +1108,37 @@ def _largest_direction_gap(directions: list[tuple[float, float]]) -> float:
     return max(gaps)
 
 
+def _check_plant_fidelity(cfg: Config, source: str, n: int) -> None:
+    """The centre of mass within the pads, and a gas supply the plant can carry."""
+    p = cfg.plant
+    if any(p.com_offset):
+        loads = p.to_platform().pad_loads(1.0)
+        if loads.min() <= 0.0:
+            raise ConfigError(
+                f"{source}: plant.com_offset: ({p.com_offset[0]}, {p.com_offset[1]}) m is "
+                f"outside the pads' triangle (pad_radius {p.pad_radius} m): the platform "
+                "would tip")
+    g = p.gas
+    fill = g.fill_pressure * g.volume / (g.gas_constant * g.fill_temperature)
+    if g.empty_pressure >= g.fill_pressure:
+        raise ConfigError(f"{source}: plant.gas.empty_pressure: must be below fill_pressure")
+    if g.empty_pressure > g.regulator_pressure:
+        raise ConfigError(
+            f"{source}: plant.gas.empty_pressure: must not be above regulator_pressure")
+    if g.enabled and g.droop * (n - 1) >= 1.0:
+        raise ConfigError(
+            f"{source}: plant.gas.droop: {g.droop} per valve leaves no pressure with all "
+            f"{n} valves open (droop × (n − 1) must be below 1)")
+    if g.enabled and fill >= p.mass:
+        raise ConfigError(
+            f"{source}: plant.gas: the filled tank's {fill:.3g} kg of gas is not less than "
+            f"plant.mass ({p.mass} kg)")
+    if g.enabled and fill * g.gyration_radius**2 >= p.inertia:
+        raise ConfigError(
+            f"{source}: plant.gas.gyration_radius: the gas's inertia "
+            f"({fill * g.gyration_radius**2:.3g} kg m^2) is not less than plant.inertia")
+
+
 def _check_consistency(cfg: Config, source: str) -> None:
     for section in ("platform", "plant"):
         dirs = [d for _, d, _ in getattr(cfg, section).thruster_specs()]
@@ -978,6 +1171,7 @@ def _check_consistency(cfg: Config, source: str) -> None:
             raise ConfigError(f"{source}: sensors.fault_schedule.{k}: end is before start")
         if sf.fault == "latency" and sf.magnitude < 0:
             raise ConfigError(f"{source}: sensors.fault_schedule.{k}.magnitude: negative latency")
+    _check_plant_fidelity(cfg, source, n)
     if cfg.platform.thrusters is not None and len(cfg.platform.thruster_specs()) != n:
         raise ConfigError(f"{source}: plant and platform must list the same number of thrusters")
 
@@ -1003,7 +1197,7 @@ def load_config(
     source = "config"
     for f in files or []:
         path = Path(f)
-        raw = merge_layer(raw, _read_yaml(path))
+        raw = merge_layer(raw, read_config_file(path))
         source = str(path)
     for text in overrides or []:
         keys, value = parse_override(text)

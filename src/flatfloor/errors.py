@@ -22,3 +22,12 @@ class FloorMapError(FlatfloorError):
 
 class PlanningError(FlatfloorError):
     """A planning request that is infeasible or that the solver could not solve."""
+
+
+class RunFault(FlatfloorError):
+    """A run cut short by a fault in one of its modules (a node that died, raised or
+    published what it must not): the message names the module and the time; what ran up
+    to then is kept (``DIR.partial/``). Exit status 1."""
+
+    exit_status = 1
+    keeps_outputs = True

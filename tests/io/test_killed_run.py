@@ -1,4 +1,5 @@
-"""A run killed with SIGKILL leaves a log that reads back up to its last chunk and says so."""
+"""A run killed with SIGKILL leaves a log that reads back up to its last chunk and says so;
+the next command on the same folder moves it to ``DIR.partial/`` and says so."""
 
 import json
 import os
@@ -18,7 +19,8 @@ def test_sigkilled_run_leaves_a_readable_partial_log(tmp_path, capsys):
          "--set", "scenario.laps=20", "--out", str(out)],
         stdout=subprocess.DEVNULL, stderr=stderr,
     )
-    partial = out / "log.partial.mcap"
+    building = tmp_path / f".run.building-{proc.pid}"
+    partial = building / "log.partial.mcap"
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline:
@@ -34,7 +36,15 @@ def test_sigkilled_run_leaves_a_readable_partial_log(tmp_path, capsys):
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         stderr.close()
-    assert not (out / "log.mcap").exists()  # the complete name only for a finished run
+    assert not out.exists()  # the folder appears only when the run is complete
+    assert not (building / "log.mcap").exists()
+    # the next run on the folder finds what the killed one left, and keeps it beside
+    assert main(["run", "line", "--quiet", "--out", str(out), "--set", "scenario.hold=0",
+                 "--set", "scenario.line_to=[0.3, 1.5]", "--set", "scenario.line_duration=10"]) == 0
+    said = capsys.readouterr()
+    assert "was killed before it finished" in said.err and f"{out}.partial/" in said.err
+    assert not building.exists() and (out / "log.mcap").exists()
+    partial = tmp_path / "run.partial" / "log.partial.mcap"
     report = tmp_path / "report"
     assert main(["report", str(partial), "--out", str(report)]) == 0
     said = capsys.readouterr()

@@ -147,23 +147,42 @@ def test_the_cli_reports_a_bad_type_in_one_line_and_writes_nothing(plugin_file, 
     assert not out.exists()
 
 
-def test_a_plugin_returning_the_wrong_shape_ends_the_run_with_a_one_line_error(
-    plugin_file, capsys
+@pytest.mark.parametrize("returned, why", [
+    ("np.zeros(3)", "controller.type: Bad.step returned shape (3,), expected (9,)"),
+    ("np.full(9, np.nan) if t > 0.5 else np.zeros(9)",
+     "controller.type: Bad.step returned a non-finite value"),
+    ("'nine'", "controller.type: Bad.step returned str, not numbers"),
+])
+def test_a_plugin_fault_ends_the_run_naming_the_module_and_keeps_what_ran(
+    plugin_file, capsys, returned, why
 ):
-    (plugin_file / "short.py").write_text(textwrap.dedent("""
+    (plugin_file / "bad.py").write_text(textwrap.dedent(f"""
         import numpy as np
-        class Short:
+        class Bad:
             def __init__(self, trajectory, platform, cfg, period_s):
                 pass
             def step(self, t, x_hat):
-                return np.zeros(3)
+                return {returned}
     """))
-    status = main(["run", "circle", "--set", "controller.type=short.py:Short",
+    out = plugin_file / "o"
+    status = main(["run", "circle", "--set", "controller.type=bad.py:Bad",
                    "--set", "scenario.states=4", "--set", "scenario.duration=1",
-                   "--out", str(plugin_file / "o"), "--quiet"])
-    err = capsys.readouterr().err
-    assert status == 2 and err.count("\n") == 1
-    assert "controller.type: Short.step returned shape (3,), expected (9,)" in err
+                   "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.splitlines()
+    assert status == 1 and len(err) == 2, err
+    assert err[0] == f"flatfloor: what ran is in {out}.partial/"
+    assert err[1].startswith("flatfloor: error: controller failed at t = ") and why in err[1]
+    assert not out.exists()
+    kept = plugin_file / "o.partial"
+    assert {"log.partial.mcap", "timeseries.csv", "metrics.json", "events.json"} <= {
+        p.name for p in kept.iterdir()}
+    rows = (kept / "timeseries.csv").read_text().splitlines()
+    assert rows[0].endswith(",tau," + ",".join(f"f{i}" for i in range(8)))
+    late = "t > 0.5" in returned  # at 10 Hz: fails at t = 0.6 s, after 6 ticks
+    assert len(rows) - 1 == (6 if late else 0)
+    assert f"at t = {0.6 if late else 0.0:.3f} s" in err[1]
+    assert main(["report", str(kept / "log.partial.mcap"), "--out", str(plugin_file / "r"),
+                 "--quiet"]) == 0
 
 
 @pytest.fixture

@@ -44,7 +44,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from flatfloor._version import __version__
 from flatfloor.campaign.criteria import Criterion, parse_criterion
@@ -61,6 +60,7 @@ from flatfloor.config import (
     load_config,
     merge_layer,
     parse_override,
+    read_config_file,
 )
 from flatfloor.errors import ConfigError
 from flatfloor.running.description import check_start_on_floor
@@ -167,7 +167,7 @@ def _raw_config(files: Sequence[str], overrides: Sequence[str]) -> dict[str, Any
     layers it (called after it succeeded, so every file reads and every override parses)."""
     raw: dict[str, Any] = {}
     for f in files:
-        raw = merge_layer(raw, yaml.safe_load(Path(f).read_text()) or {})
+        raw = merge_layer(raw, read_config_file(Path(f)))
     for text in overrides:
         keys, value = parse_override(text)
         apply_override(raw, keys, value)

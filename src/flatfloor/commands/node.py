@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -77,7 +80,44 @@ def _state(text: str) -> list[float]:
         values = []
     if len(values) != 7:
         raise ConfigError(f"--initial-state {text!r}: expected 7 comma-separated numbers")
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--initial-state {text!r}: every number must be finite")
     return values
+
+
+_ENDPOINT = re.compile(r"(?P<proto>[a-z0-9-]+)/(?P<address>[^?#\s]+)(?:[?#]\S*)?")
+_HOST_PORT = re.compile(r"(?:\[[0-9a-fA-F:.]+\]|[A-Za-z0-9.-]+):(?P<port>[0-9]{1,5})")
+_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "unixpipe", "serial")
+
+
+def check_endpoint(text: str, option: str) -> str:
+    """A Zenoh endpoint ``<protocol>/<address>``, e.g. ``tcp/127.0.0.1:7447``; a one-line
+    ConfigError naming ``option`` if it is not one."""
+    m = _ENDPOINT.fullmatch(text)
+    if m is None or m["proto"] not in _PROTOCOLS:
+        raise ConfigError(f"{option} {text!r}: not a Zenoh endpoint <protocol>/<address>, "
+                          f"e.g. {DEFAULT_CONNECT} (protocols: {', '.join(_PROTOCOLS)})")
+    if m["proto"] in ("tcp", "udp", "tls", "quic", "ws"):
+        hp = _HOST_PORT.fullmatch(m["address"])
+        if hp is None or not 0 < int(hp["port"]) < 65536:
+            raise ConfigError(f"{option} {text!r}: expected {m['proto']}/HOST:PORT with a "
+                              "port 1…65535")
+    return text
+
+
+def check_report_file(text: str) -> Path:
+    """``--report FILE.json``: a file that can be written, checked before the node runs."""
+    from flatfloor.io.folder import check_path
+
+    path = check_path(text, "--report")
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise ConfigError(f"--report {text}: is a folder, expected a file name")
+    if not folder.is_dir():
+        raise ConfigError(f"--report {text}: folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ConfigError(f"--report {text}: cannot write there")
+    return path
 
 
 def run_node(args: argparse.Namespace) -> int:
@@ -94,8 +134,16 @@ def run_node(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config or [], overrides)
     initial = _state(args.initial_state) if args.initial_state else None
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration {args.duration}: must be positive")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"--duration {args.duration}: must be a positive number of seconds")
+    if args.start_time is not None and not (
+            math.isfinite(args.start_time) and 0 <= args.start_time < 1e11):
+        raise ConfigError(f"--start-time {args.start_time}: must be a time in seconds since "
+                          "the epoch")
+    for option in ("connect", "listen"):
+        for endpoint in getattr(args, option):
+            check_endpoint(endpoint, f"--{option}")
+    report_file = check_report_file(args.report) if args.report else None
     if args.lockstep and not (args.connect and args.run_dir):
         raise ConfigError("--lockstep: needs --connect and --run-dir (it is started by "
                           "flatfloor run --runtime zenoh)")
@@ -141,6 +189,8 @@ def run_node(args: argparse.Namespace) -> int:
         rejected = {t: s["rejected"] for t, s in report["topics"].items() if s["rejected"]}
         print(f"{args.role}: deadline misses {deadlines}; rejected messages "
               f"{json.dumps(rejected) if rejected else 'none'}", file=sys.stderr)
-        if args.report:
-            Path(args.report).write_text(json.dumps(report, indent=2, default=str) + "\n")
+        if report_file is not None:
+            from flatfloor.atomic import atomic_write_text
+
+            atomic_write_text(report_file, json.dumps(report, indent=2, default=str) + "\n")
     return status

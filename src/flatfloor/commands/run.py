@@ -119,6 +119,17 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
     console.print(f"wrote {escape(str(out))}/: " + ", ".join(written), highlight=False)
 
 
+def default_out(scenario: str) -> Path:
+    """The output folder of a run without ``--out``: a new ``out/SCENARIO-YYYYmmdd-HHMMSS``
+    (with ``-2``, ``-3``, … if that exists), so that runs never replace each other."""
+    stem = f"out/{scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out, k = Path(stem), 1
+    while out.exists():
+        k += 1
+        out = Path(f"{stem}-{k}")
+    return out
+
+
 def run_overrides(args: argparse.Namespace) -> list[str]:
     """The ``--set`` overrides of a run's command line: ``--set``, ``--floor``, ``--seed``,
     ``--runtime``, ``--realtime``."""
@@ -138,43 +149,47 @@ def run_run(args: argparse.Namespace) -> int:
     """``flatfloor run``: describe the run (every check), then record it into ``--out``."""
     from flatfloor.analysis.figure_worker import FigureWorker
     from flatfloor.config import load_config
-    from flatfloor.io.outputs import prepare_out_dir
+    from flatfloor.io.folder import OutputFolder, check_path
     from flatfloor.running.description import describe
     from flatfloor.running.record import LOG_NAME, record, write_views
     from flatfloor.sim.floor import load_floor
 
+    out = check_path(args.out, "--out") if args.out else default_out(args.scenario)
     cfg = load_config(args.config or [], run_overrides(args))
     desc = describe(args.scenario, cfg)
     floor = load_floor(cfg.floor)
     quiet = bool(getattr(args, "quiet", False))
-    live = None
-    if getattr(args, "live", False):
-        from flatfloor.io.live import LiveView  # needs the optional 'live' extra
-
-        live = LiveView(port=args.live_port, speed=args.live_speed)
-        live.advertise_all()
-        print(f"live view: {live.url} (Foxglove: Open connection → Foxglove WebSocket; "
-              "layout configs/foxglove_layout.json)", file=sys.stderr)
-    out = prepare_out_dir(args.out)
     progress = Progress(desc.duration_s, args.scenario,
                         enabled=not quiet and sys.stderr.isatty())
+    live = None
 
     def on_sample(t_ns: int) -> None:
         progress.update(t_ns)
         if live is not None:
             live.pace(t_ns)
 
-    # the figures' process: it imports matplotlib while the run goes (None: in-process)
-    figure_worker = FigureWorker.start()
-    try:
-        run = record(desc, out, floor=floor, sinks=[live] if live is not None else [],
-                     on_sample=on_sample if progress.enabled or live is not None else None,
-                     figure_worker=figure_worker)
-    finally:
-        progress.stop()
-        if live is not None:
-            live.close()
-    write_views(run, out, figure_worker)
+    with OutputFolder(out, f"run {args.scenario}", overwrite=args.overwrite) as folder:
+        if getattr(args, "live", False):
+            from flatfloor.io.live import LiveView  # needs the optional 'live' extra
+
+            live = LiveView(port=args.live_port, speed=args.live_speed)
+            live.advertise_all()
+            print(f"live view: {live.url} (Foxglove: Open connection → Foxglove WebSocket; "
+                  "layout configs/foxglove_layout.json)", file=sys.stderr)
+        # the figures' process: it imports matplotlib while the run goes (None: in-process)
+        figure_worker = FigureWorker.start()
+        try:
+            run = record(desc, folder.building, floor=floor,
+                         sinks=[live] if live is not None else [],
+                         on_sample=on_sample if progress.enabled or live is not None else None,
+                         figure_worker=figure_worker)
+        finally:
+            progress.stop()
+            if live is not None:
+                live.close()
+        write_views(run, folder.building, figure_worker, label=folder.path.name,
+                    source=out / LOG_NAME)
+        folder.commit()
     written = ["metrics.json", "timeseries.csv", "events.json", LOG_NAME, "figures/*.png",
                "report.html"]
     if quiet:

@@ -11,8 +11,9 @@ turns it into valve commands held until the next tick.
 
 The wrappers take any implementation of their role (the protocols of
 :mod:`flatfloor.control.roles`, chosen by ``controller.type``, ``observer.type`` and
-``modulator.type``); an implementation whose output has the wrong shape ends the run with a
-one-line :class:`~flatfloor.errors.ConfigError` naming the role.
+``modulator.type``); an implementation whose output has the wrong shape or is not finite
+fails its node (a one-line fault naming the node, the time and the implementation; the run
+ends keeping what ran).
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ from numpy.typing import NDArray
 from flatfloor.control.observer import MeasurementSync
 from flatfloor.control.roles import Controller, Modulator, Observer
 from flatfloor.control.trajectory import Trajectory
-from flatfloor.errors import ConfigError
 from flatfloor.messages import topics
 from flatfloor.messages.types import (
     ControlRequest,
@@ -46,10 +46,16 @@ from flatfloor.runtime.node import NS_PER_S, EventSource, Node, Port
 def _checked(
     value: object, shape: tuple[int, ...], what: str, dtype: type = float
 ) -> NDArray[np.float64]:
-    """``value`` as an array of ``shape``, or a one-line error naming the implementation."""
-    arr = np.asarray(value, dtype=dtype)
+    """``value`` as a finite array of ``shape``, or a one-line error naming the
+    implementation (a fault of that module while running: ValueError)."""
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} returned {type(value).__name__}, not numbers") from None
     if arr.shape != shape:
-        raise ConfigError(f"{what} returned shape {arr.shape}, expected {shape}")
+        raise ValueError(f"{what} returned shape {arr.shape}, expected {shape}")
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise ValueError(f"{what} returned a non-finite value")
     return arr
 
 

@@ -77,7 +77,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flatfloor.config import FloorConfig, PlannerConfig
+from flatfloor.config import MAX_KNOTS, FloorConfig, PlannerConfig
 from flatfloor.control.trajectory import Trajectory, write_json_atomic
 from flatfloor.errors import PlanningError
 from flatfloor.model.dynamics import casadi_xdot
@@ -91,8 +91,6 @@ MIN_KNOT_SPACING_S = 1e-4
 (Δt·F/m ≲ 1e-7 m/s per knot at full thrust) down to the rounding level of the states, where
 IPOPT's tolerances can no longer be met reliably (and no controller runs that fast)."""
 
-MAX_KNOTS = 10001
-"""Largest knot count accepted (the NLP grows linearly; 10⁴ knots is already ~160 k variables)."""
 
 DEFECT_TOLERANCE = 1e-8
 """Largest collocation defect (max norm, state units) a returned plan may have."""

@@ -209,6 +209,9 @@ def _load_file(path: Path, key: str) -> Any:
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
+    except SystemExit as e:
+        del sys.modules[name]
+        raise ConfigError(f"{key}: importing {path} called sys.exit({e.code!r})") from None
     except Exception as e:
         del sys.modules[name]
         raise ConfigError(f"{key}: importing {path} failed: {type(e).__name__}: {e}") from None
@@ -226,6 +229,8 @@ def _load_module(module_name: str, key: str) -> Any:
     except ModuleNotFoundError as e:
         missing = e.name or module_name
         raise ConfigError(f"{key}: no module named {missing!r}") from None
+    except SystemExit as e:
+        raise ConfigError(f"{key}: importing {module_name} called sys.exit({e.code!r})") from None
     except Exception as e:
         raise ConfigError(
             f"{key}: importing {module_name} failed: {type(e).__name__}: {e}"

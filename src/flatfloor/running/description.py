@@ -18,7 +18,7 @@ from flatfloor.config import Config
 from flatfloor.control.roles import RoleClasses, resolve_roles
 from flatfloor.errors import ConfigError
 from flatfloor.model.platform import Platform
-from flatfloor.runtime.node import period_from_rate, seconds_to_ns
+from flatfloor.runtime.node import seconds_to_ns
 from flatfloor.scenarios import registry
 from flatfloor.scenarios.base import Mission, Scenario
 
@@ -73,16 +73,48 @@ class RunDescription:
         return self.duration_ns // self.period_ns + 1
 
 
-def sensor_periods(cfg: Config) -> list[int]:
-    """The sampling periods [ns] of the run's sensors: the motion capture (``sensors.rate``,
-    also the wheel encoder's) and every enabled sensor sub-section of ``sensors:`` (one with
-    ``enabled`` and ``rate`` keys)."""
-    periods = [period_from_rate(cfg.sensors.rate)]
+MAX_DURATION_S = 1e6
+"""The longest run accepted [s] (11.6 days of floor time; at 1 kHz about an hour of
+computing on one core, shown by the progress bar)."""
+
+
+def rate_keys(cfg: Config) -> list[tuple[str, float]]:
+    """The run's rates [Hz] by config key: the controller's, the motion capture's
+    (``sensors.rate``, also the wheel encoder's) and every enabled sensor sub-section's of
+    ``sensors:`` (one with ``enabled`` and ``rate`` keys)."""
+    rates = [("controller.rate", cfg.controller.rate), ("sensors.rate", cfg.sensors.rate)]
     for name in type(cfg.sensors).model_fields:
         section = getattr(cfg.sensors, name)
         if getattr(section, "enabled", False) is True and hasattr(section, "rate"):
-            periods.append(period_from_rate(section.rate))
-    return periods
+            rates.append((f"sensors.{name}.rate", section.rate))
+    return rates
+
+
+def checked_period(key: str, rate_hz: float, dt_s: float) -> int:
+    """The period [ns] of the rate ``key`` = ``rate_hz``: a whole number of physics steps
+    ``dt_s``; otherwise a one-line ConfigError naming the key and the nearest rates that are."""
+    dt_ns = seconds_to_ns(dt_s)
+    steps = 1.0 / (rate_hz * dt_s)
+    if steps < 1.0 - 1e-9:
+        raise ConfigError(f"{key}: {rate_hz:g} Hz is faster than the physics step "
+                          f"(sim.dt = {dt_s:g} s allows at most {1.0 / dt_s:g} Hz)")
+    if steps > 1e12:
+        raise ConfigError(f"{key}: {rate_hz:g} Hz is too slow (a period of {1 / rate_hz:g} s)")
+    period = seconds_to_ns(1.0 / rate_hz)
+    if period % dt_ns or abs(period - 1e9 / rate_hz) > 1e-3:
+        k = max(1, math.floor(steps))
+        near = sorted({1.0 / (n * dt_s) for n in (k, k + 1)}, reverse=True)
+        shown = " or ".join(f"{r:.6g} Hz" for r in near)
+        raise ConfigError(
+            f"{key}: {rate_hz:g} Hz gives a period of {1e3 / rate_hz:.6g} ms, not a whole "
+            f"number of physics steps (sim.dt = {dt_s * 1e3:g} ms); nearest: {shown}")
+    return period
+
+
+def sensor_periods(cfg: Config) -> list[int]:
+    """The sampling periods [ns] of the run's sensors (:func:`rate_keys` but the
+    controller's), each checked against ``sim.dt``."""
+    return [checked_period(k, r, cfg.sim.dt) for k, r in rate_keys(cfg)[1:]]
 
 
 def check_start_on_floor(cfg: Config, model: Platform) -> None:
@@ -116,15 +148,20 @@ def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True
     if mission is None and cfg.sim.runtime.type == "zenoh":
         raise ConfigError(
             f"sim.runtime.type: {sc.name} has no control nodes; run it in one process")
-    period = period_from_rate(cfg.controller.rate)
+    period = checked_period("controller.rate", cfg.controller.rate, cfg.sim.dt)
+    periods = sensor_periods(cfg)
+    duration_s = float(sc.duration(cfg))
+    if not math.isfinite(duration_s) or duration_s > MAX_DURATION_S:
+        raise ConfigError(f"scenario.duration: the run would last {duration_s:g} s; at most "
+                          f"{MAX_DURATION_S:g} s")
     return RunDescription(
         scenario=sc,
         cfg=cfg,
         mission=mission,
-        duration_s=sc.duration(cfg),
+        duration_s=duration_s,
         metrics_span_s=sc.metrics_span(cfg),
         period_ns=period,
-        plant_period_ns=math.gcd(period, *sensor_periods(cfg)),
+        plant_period_ns=math.gcd(period, *periods),
         model=model,
         roles=resolve_roles(cfg, check=check_roles) if mission is not None else None,
     )

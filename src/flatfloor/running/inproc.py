@@ -9,9 +9,15 @@ from collections.abc import Callable
 from flatfloor.analysis.recorder import EventRecorder, Recorder, RunStream, event_topics
 from flatfloor.running.description import RunDescription
 from flatfloor.running.nodes import build_nodes
-from flatfloor.running.outcome import RunOutcome, run_events, run_outcome, run_stream
+from flatfloor.running.outcome import (
+    NodeFailure,
+    RunOutcome,
+    run_events,
+    run_outcome,
+    run_stream,
+)
 from flatfloor.running.planning import plan_mission
-from flatfloor.runtime.node import Executor
+from flatfloor.runtime.node import Executor, NodeError
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.plant import Plant
 from flatfloor.sim.sensors import MotionCapture
@@ -39,7 +45,7 @@ def run_inproc(desc: RunDescription, floor: FloorMap, on_tick: TickHook | None =
     the samples go, see :func:`~flatfloor.running.outcome.run_stream`)."""
     wall0 = time.perf_counter()
     traj, plan_time = plan_mission(desc) if desc.tracking else (None, 0.0)
-    stream = stream if stream is not None else run_stream(desc)
+    stream = stream if stream is not None else run_stream(desc, floor)
     nodes = build_nodes(desc, trajectory=traj, floor=floor, stream=stream)
     plant, mocap, recorder = nodes["plant"], nodes["mocap"], nodes["recorder"]
     assert isinstance(plant, Plant) and isinstance(mocap, MotionCapture)
@@ -53,11 +59,17 @@ def run_inproc(desc: RunDescription, floor: FloorMap, on_tick: TickHook | None =
         *(n.period_ns for n in nodes.values())))
     ex.add(events)
     ex.reset(0)
-    _run(ex, desc.duration_ns + 1, lambda: plant.left_floor, on_tick)
 
-    return run_outcome(
-        desc, recorder.result(), plant.stats,
-        wall_time_s=time.perf_counter() - wall0, plan_time_s=plan_time, trajectory=traj,
-        accumulated=stream.metrics, mocap_dropped=mocap.dropped,
-        events=run_events(events.entries),
-    )
+    def outcome() -> RunOutcome:
+        return run_outcome(
+            desc, recorder.result(), plant.stats,
+            wall_time_s=time.perf_counter() - wall0, plan_time_s=plan_time, trajectory=traj,
+            accumulated=stream.metrics, mocap_dropped=mocap.dropped,
+            events=run_events(events.entries),
+        )
+
+    try:
+        _run(ex, desc.duration_ns + 1, lambda: plant.left_floor, on_tick)
+    except NodeError as e:  # a module's fault: what ran up to the tick before is kept
+        raise NodeFailure(str(e), outcome()) from e
+    return outcome()

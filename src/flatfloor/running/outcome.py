@@ -6,11 +6,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from flatfloor.analysis.effort import EffortModel
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.recorder import RunStream
 from flatfloor.analysis.result import SimResult
 from flatfloor.control.trajectory import Trajectory
+from flatfloor.errors import RunFault
 from flatfloor.running.description import RunDescription
+from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.plant import ActuatorTotals
 
 
@@ -23,12 +26,33 @@ class RunOutcome:
     metrics: dict[str, Any]
 
 
-def run_stream(desc: RunDescription, **kwargs: Any) -> RunStream:
-    """The :class:`~flatfloor.analysis.recorder.RunStream` of a run: its metrics' time span
-    and (free motion) its reference; ``kwargs`` as ``RunStream`` takes them (``keep``,
+class NodeFailure(RunFault):
+    """A run cut short by one of its nodes: it died, stopped answering, raised or published
+    what it must not (or the run was interrupted). The message names the node and the time;
+    ``outcome`` is what was recorded up to then (None if nothing)."""
+
+    exit_status = 1
+
+    def __init__(self, message: str, outcome: RunOutcome | None = None, status: int = 1) -> None:
+        super().__init__(message)
+        self.outcome = outcome
+        self.exit_status = status
+
+
+def effort_model(desc: RunDescription, floor: FloorMap | None = None) -> EffortModel | None:
+    """The least-thrust model of a tracking run's ``impulse_lower_bound_Ns`` (None for free
+    motion); ``floor``: the run's floor map if it is loaded already."""
+    return EffortModel.from_config(desc.cfg, floor) if desc.tracking else None
+
+
+def run_stream(desc: RunDescription, floor: FloorMap | None = None, **kwargs: Any
+               ) -> RunStream:
+    """The :class:`~flatfloor.analysis.recorder.RunStream` of a run: its metrics' time span,
+    (free motion) its reference and (tracking) the least-thrust model on ``floor`` (loaded
+    from the config if None); ``kwargs`` as ``RunStream`` takes them (``keep``,
     ``timeseries``, ``consumers``). By default every sample is kept in memory."""
     return RunStream(desc.metrics_span_s, reference=desc.scenario.reference(desc.cfg),
-                     **kwargs)
+                     bound=effort_model(desc, floor), **kwargs)
 
 
 def run_events(events: Iterable[dict[str, object]], gap_s: float = 1.0
@@ -72,7 +96,7 @@ def run_outcome(
     (default: from ``result``, which must then hold every sample)."""
     result.meta.update(scenario=desc.name, seed=desc.cfg.seed, **meta)
     if accumulated is None:
-        accumulated = MetricsAccumulator(desc.metrics_span_s)
+        accumulated = MetricsAccumulator(desc.metrics_span_s, effort_model(desc))
         accumulated.add(result)
     duration = (min(desc.metrics_span_s, accumulated.t_last)
                 if accumulated.n_samples else 0.0)
@@ -81,6 +105,8 @@ def run_outcome(
         valve_open_s=plant_stats.valve_open_s,
         impulse_Ns=plant_stats.impulse_Ns,
         wheel_saturated_s=plant_stats.wheel_saturated_s,
+        gas_used_kg=plant_stats.gas_used_kg,
+        gas_usable_kg=plant_stats.gas_usable_kg,
         wall_time_s=wall_time_s,
         plan_time_s=plan_time_s,
     )

@@ -7,17 +7,17 @@ into ``--out``; :func:`flatfloor.run` records into a temporary folder and
 :meth:`flatfloor.api.Run.save` writes the views where it is asked to, so the two give the
 same files.
 
-What happens to the folder when a run does not finish: a bad input
-(:class:`~flatfloor.errors.FlatfloorError`) leaves nothing half-written; a node lost in a
-multi-process run keeps what ran (log, timeseries, metrics, events) and raises
-:class:`~flatfloor.running.zenoh.NodeFailure`; anything else (Ctrl-C, a crash) keeps the
-partial log and says where it is.
+``folder`` is the building folder of an :class:`~flatfloor.io.folder.OutputFolder`, which
+decides what becomes of it when a run does not finish: a bad input
+(:class:`~flatfloor.errors.FlatfloorError`) drops it; a node that failed or was lost keeps
+what ran (log, timeseries, metrics, events: :class:`~flatfloor.running.outcome.NodeFailure`);
+anything else (Ctrl-C, SIGTERM, a crash) keeps the partial log and the rows so far, the log
+saying how the run ended.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,8 +33,7 @@ from flatfloor.io.outputs import TimeseriesWriter, write_json, write_timeseries
 from flatfloor.io.report import ReportRun, geometry_of, write_report
 from flatfloor.running.description import RunDescription
 from flatfloor.running.execute import execute
-from flatfloor.running.outcome import RunOutcome, run_stream
-from flatfloor.running.zenoh import NodeFailure
+from flatfloor.running.outcome import NodeFailure, RunOutcome, run_stream
 from flatfloor.sim.floor import FloorMap, load_floor
 
 LOG_NAME = "log.mcap"
@@ -106,7 +105,7 @@ def record(
     # every sample at its end.
     streamed = cfg.sim.runtime.type != "zenoh"
     csv = folder / "timeseries.csv"
-    stream = run_stream(desc, keep=KEEP_SAMPLES,
+    stream = run_stream(desc, floor, keep=KEEP_SAMPLES,
                         timeseries=lambda n: TimeseriesWriter(csv, n, background=True),
                         consumers=[logger.log_reference])
     try:
@@ -121,26 +120,31 @@ def record(
             "plan_time_s": repr(m["plan_time_s"]),
             "sample_period_s": repr(desc.period_s),
         })
-    except NodeFailure as e:  # a node of a multi-process run was lost: keep what ran
+    except NodeFailure as e:  # a node was lost or failed: keep what ran
         log.add_metadata("flatfloor.run", {"status": f"stopped ({e})"})
         log.close()
         if e.outcome is not None:
-            write_timeseries(csv, e.outcome.result)
+            _keep(stream, streamed, csv, e.outcome.result, desc.model.n_thrusters)
             write_json(folder / "metrics.json", e.outcome.metrics)
             write_json(folder / "events.json", e.outcome.result.meta.get("events", []))
-        _close(figure_worker)
-        raise NodeFailure(f"{e}; what ran is in {folder}", e.outcome, e.exit_status) from None
-    except FlatfloorError:
-        stream.abort()
-        log.close()
-        partial.unlink(missing_ok=True)  # a bad input leaves nothing half-written
+        else:
+            stream.abort()
         _close(figure_worker)
         raise
-    except BaseException as e:
+    except FlatfloorError:  # a bad input: the caller drops the folder
         stream.abort()
-        log.add_metadata("flatfloor.run", {"status": f"stopped ({type(e).__name__})"})
         log.close()
-        print(f"flatfloor: the log of what ran is in {partial}", file=sys.stderr)
+        _close(figure_worker)
+        raise
+    except BaseException as e:  # Ctrl-C, SIGTERM, a crash: the log and rows up to now
+        status = "interrupted" if isinstance(e, KeyboardInterrupt) else \
+            f"stopped ({type(e).__name__})"
+        log.add_metadata("flatfloor.run", {"status": status})
+        log.close()
+        try:
+            stream.close() if streamed else stream.abort()
+        except Exception:  # noqa: BLE001 - the log is what matters now
+            stream.abort()
         _close(figure_worker)
         raise
     events = outcome.result.meta.get("events", [])
@@ -156,16 +160,31 @@ def record(
     return RecordedRun(desc, outcome, folder, floor, log.counts())
 
 
+def _keep(stream: Any, streamed: bool, csv: Path, result: Any, n_thrusters: int) -> None:
+    """``timeseries.csv`` of a run cut short: the rows streamed so far, or those handed over
+    (the header alone if there are none)."""
+    if streamed:
+        stream.close()
+    else:
+        stream.abort()
+    if len(result.t) == 0:
+        if not csv.exists():
+            TimeseriesWriter(csv, n_thrusters).close()
+    elif not streamed:
+        write_timeseries(csv, result)
+
+
 def _close(worker: FigureWorker | None) -> None:
     if worker is not None:
         worker.close()
 
 
-def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None = None
-                ) -> list[Path]:
+def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None = None,
+                label: str | None = None, source: Path | None = None) -> list[Path]:
     """Write ``figures/*.png`` and ``report.html`` of ``run`` into ``out`` (beside the data
     files, which must be there); return the figures. ``figure_worker``: draw the figures in
-    that process (it is closed here)."""
+    that process (it is closed here); ``label``: the run's name in the report (default the
+    folder's); ``source``: the log's path the report names (default ``out/log.mcap``)."""
     limit = run.desc.cfg.plant.wheel_speed_limit
     try:
         if figure_worker is not None:
@@ -176,8 +195,8 @@ def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None 
         _close(figure_worker)
     config = config_to_dict(run.desc.cfg)
     info = {**versions(), "scenario": run.desc.name, "seed": str(run.desc.cfg.seed),
-            "source": str(out / LOG_NAME), "truth": "/truth/state"}
-    report = ReportRun(out.resolve().name or run.desc.name, run.outcome.result,
+            "source": str(source or out / LOG_NAME), "truth": "/truth/state"}
+    report = ReportRun(label or out.resolve().name or run.desc.name, run.outcome.result,
                        run.outcome.metrics, config, info, geometry_of(config),
                        figures={p.stem: p for p in paths}, floor=run.floor, topics=run.topics)
     write_report([report], out)

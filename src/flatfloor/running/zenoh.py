@@ -42,11 +42,11 @@ import zenoh
 from flatfloor.analysis.result import SimResult
 from flatfloor.config import config_to_dict
 from flatfloor.control.trajectory import Trajectory
-from flatfloor.errors import ConfigError, FlatfloorError
+from flatfloor.errors import ConfigError
 from flatfloor.messages.ros import decode
 from flatfloor.messages.types import Message
 from flatfloor.running.description import RunDescription
-from flatfloor.running.outcome import RunOutcome, run_outcome
+from flatfloor.running.outcome import NodeFailure, RunOutcome, run_outcome
 from flatfloor.running.zenoh_node import (
     REMOTE_NODES,
     RESULT_ARRAYS,
@@ -72,18 +72,6 @@ if TYPE_CHECKING:
 
 STOP_GRACE_S = 5.0
 """How long a process may take to stop when asked before it is killed [s]."""
-
-
-class NodeFailure(FlatfloorError):
-    """A run cut short: a node died or stopped answering, or the run was interrupted. The
-    message names the node; ``outcome`` is what was recorded up to then (None if nothing)."""
-
-    exit_status = 1
-
-    def __init__(self, message: str, outcome: RunOutcome | None = None, status: int = 1) -> None:
-        super().__init__(message)
-        self.outcome = outcome
-        self.exit_status = status
 
 
 def _describe_exit(code: int) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from flatfloor.errors import FlatfloorError
 from flatfloor.messages import topics
 from flatfloor.messages.types import Message, NodeEvents
 
@@ -125,9 +126,9 @@ class Executor:
         self._types: dict[str, type[Message]] = {}
         self.t_ns = 0
         self.base_period_ns = 0
-        # per node, fixed at reset: (step, period, inputs as (port, topic), port → topic)
+        # per node, fixed at reset: (step, period, inputs as (port, topic), port → topic, name)
         self._plan: list[tuple[Callable[..., Mapping[str, Message]], int,
-                               tuple[tuple[str, str], ...], dict[str, str]]] = []
+                               tuple[tuple[str, str], ...], dict[str, str], str]] = []
 
     @property
     def nodes(self) -> list[Node]:
@@ -175,7 +176,7 @@ class Executor:
             raise WiringError(f"the node periods ({periods}) share no tick of 1 µs or more")
         self.topics = {t: None for t in self._types}
         self.t_ns = t0_ns
-        self._plan = [(node.step, node.period_ns, tuple(ins), outs)
+        self._plan = [(node.step, node.period_ns, tuple(ins), outs, node.name)
                       for node, ins, outs in zip(self._nodes, self._in, self._out, strict=True)]
         for node, outs in zip(self._nodes, self._out, strict=True):
             self._publish(outs, node.reset(t0_ns))
@@ -187,16 +188,26 @@ class Executor:
     def step(self) -> None:
         """Run one base tick at the current time, then advance the clock.
 
-        The nodes' ``step`` methods and periods are those they had at :meth:`reset`."""
+        The nodes' ``step`` methods and periods are those they had at :meth:`reset`.
+
+        Raises
+        ------
+        NodeError : a node's ``step`` raised (other than a :class:`FlatfloorError`, a bad
+            input, which passes as it is); the clock stays at the tick that failed."""
         t = self.t_ns
         topics = self.topics
-        for step, period, ins, outs in self._plan:
+        for step, period, ins, outs, name in self._plan:
             if t % period:
                 continue
             inputs: dict[str, Message | None] = {}
             for port, topic in ins:
                 inputs[port] = topics[topic]
-            msgs = step(t, inputs)
+            try:
+                msgs = step(t, inputs)
+            except FlatfloorError:
+                raise
+            except Exception as e:
+                raise NodeError(name, t, e) from e
             if msgs:
                 for port, msg in msgs.items():
                     topics[outs[port]] = msg
@@ -220,6 +231,17 @@ class Executor:
 
 
 # ----------------------------------------------------------------------------- check_node
+
+
+class NodeError(RuntimeError):
+    """A node's ``step`` raised at a tick: ``node`` (its name), ``t_ns`` [ns] and the
+    exception, in one line."""
+
+    def __init__(self, node: str, t_ns: int, error: BaseException) -> None:
+        why = " ".join(str(error).split()) or type(error).__name__
+        super().__init__(f"{node} failed at t = {t_ns / 1e9:.3f} s: {why}")
+        self.node = node
+        self.t_ns = t_ns
 
 
 class NodeCheckError(AssertionError):
