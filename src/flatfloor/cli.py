@@ -79,12 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is (as Ctrl-C is), so that every command cleans up
-    and keeps what ran as it does on Ctrl-C."""
-
-
 def _terminate(signum: int, frame: object) -> None:
+    from flatfloor.errors import Terminated
+
     raise Terminated()
 
 
@@ -108,8 +105,37 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _interrupt_in(e: BaseException) -> BaseException | None:
+    """The Ctrl-C or SIGTERM that ``e`` was raised from, if any (a library that catches the
+    interrupt in its own code raises its own error from it, e.g. CasADi while IPOPT runs)."""
+    seen: set[int] = set()
+    cause: BaseException | None = e
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
 def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from flatfloor.errors import FlatfloorError
+    try:
+        return _command(parser, args)
+    except Exception as e:
+        interrupt = _interrupt_in(e)
+        if interrupt is None:
+            raise
+        from flatfloor.errors import Terminated
+
+        if isinstance(interrupt, Terminated):
+            print("flatfloor: terminated", file=sys.stderr)
+            return EXIT_STATUS["terminated"]
+        print("flatfloor: interrupted", file=sys.stderr)
+        return EXIT_STATUS["interrupted"]
+
+
+def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from flatfloor.errors import FlatfloorError, Terminated
 
     try:
         if args.command == "run":

@@ -49,6 +49,7 @@ from pydantic import (
 from flatfloor import yaml12
 from flatfloor.errors import ConfigError
 from flatfloor.model.platform import ESA_LAYOUT, Platform
+from flatfloor.paths import check_path
 
 SECTIONS = (
     "platform",
@@ -1140,6 +1141,8 @@ def _check_plant_fidelity(cfg: Config, source: str, n: int) -> None:
 
 
 def _check_consistency(cfg: Config, source: str) -> None:
+    if cfg.floor.map not in ("flat", "default"):
+        check_path(cfg.floor.map, f"{source}: floor.map")
     for section in ("platform", "plant"):
         dirs = [d for _, d, _ in getattr(cfg, section).thruster_specs()]
         gap = _largest_direction_gap(dirs)

@@ -24,6 +24,11 @@ class PlanningError(FlatfloorError):
     """A planning request that is infeasible or that the solver could not solve."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is (as Ctrl-C raises KeyboardInterrupt), so that
+    every command cleans up and keeps what ran as it does on Ctrl-C. Exit status 143."""
+
+
 class RunFault(FlatfloorError):
     """A run cut short by a fault in one of its modules (a node that died, raised or
     published what it must not): the message names the module and the time; what ran up

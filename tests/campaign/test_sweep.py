@@ -113,11 +113,15 @@ def test_interrupted_campaign_resumes_without_recomputing(reference, tmp_path):
     out = tmp_path / "resume"
     first = run_campaign(campaign(), out, backend=LocalBackend(1), stop_after=2)
     assert first.interrupted and len(first.computed) == 2
-    assert not (out / "runs.csv").exists() and not (out / "summary.json").exists()
+    assert not out.exists()  # the folder appears complete, or not at all
+    partial = tmp_path / "resume.partial"
+    assert first.out == partial and (partial / "runs.jsonl").exists()
+    assert not (partial / "runs.csv").exists() and not (partial / "summary.json").exists()
     second = run_campaign(campaign(), out, backend=LocalBackend(1), figures=False)
     assert not second.interrupted and second.from_journal == 2
     assert sorted(second.computed) == sorted(set(range(RUNS)) - set(first.computed))
     assert deterministic_part(out / "runs.csv") == deterministic_part(reference[0] / "runs.csv")
+    assert not partial.exists()  # resumed and finished: the stopped sweep's folder is gone
     # complete: a third call computes nothing
     assert run_campaign(campaign(), out, backend=LocalBackend(1), figures=False).computed == []
 
@@ -144,7 +148,7 @@ def test_killed_sweep_resumes(tmp_path, capsys):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "flatfloor.cli", *args], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    journal = out / "runs.jsonl"
+    journal = tmp_path / f".killed.building-{proc.pid}" / "runs.jsonl"
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline:
@@ -154,6 +158,7 @@ def test_killed_sweep_resumes(tmp_path, capsys):
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
+    assert not out.exists()
     lines = journal.read_text().splitlines()
     done = {json.loads(line)["index"] for line in lines[1:]}
     assert 3 <= len(done) < runs
@@ -161,9 +166,10 @@ def test_killed_sweep_resumes(tmp_path, capsys):
         f.write('{"type": "run", "ind')  # as if killed while writing a line
     assert main(args) == 0
     err = capsys.readouterr().err
+    assert "was killed before it finished" in err  # moved to killed.partial/, resumed from it
     assert f"{len(done)} of {runs} runs done" in err
     assert f"running {runs - len(done)} runs" in err
-    lines = journal.read_text().splitlines()
+    lines = (out / "runs.jsonl").read_text().splitlines()
     indices = [json.loads(line)["index"] for line in lines[1:]]
     assert sorted(indices) == list(range(runs))  # each run once: none recomputed
     assert len((out / "runs.csv").read_text().splitlines()) == runs + 1

@@ -63,8 +63,11 @@ from flatfloor.config import (
     read_config_file,
 )
 from flatfloor.errors import ConfigError
-from flatfloor.running.description import check_start_on_floor
+from flatfloor.running.description import check_start_on_floor, check_timing
 from flatfloor.scenarios import registry
+
+MAX_RUNS = 100_000
+"""The most runs of one campaign (the draws of all of them are checked before any runs)."""
 
 __all__ = ["Campaign", "ResolvedCampaign", "RunSpec", "resolve", "JOURNAL_FORMAT"]
 
@@ -294,6 +297,7 @@ class ResolvedCampaign:
         try:
             cfg = build_config(raw, f"run {i}")
             check_start_on_floor(cfg, cfg.platform.to_platform())
+            check_timing(registry.get(c.scenario), cfg)
         except ConfigError as e:
             raise CampaignError(
                 f"--disperse: {e}; the config rejects this draw ({'; '.join(drawn)}): narrow "
@@ -388,6 +392,9 @@ def resolve(campaign: Campaign) -> ResolvedCampaign:
             f"unknown scenario {c.scenario!r} (have {', '.join(registry.names())})")
     if c.runs < 1:
         raise CampaignError(f"--runs {c.runs}: a campaign needs at least one run")
+    if c.runs > MAX_RUNS:
+        raise CampaignError(f"--runs {c.runs}: at most {MAX_RUNS} runs in one campaign (every "
+                            "draw is checked before the first run; split larger ones by --seed)")
     if c.seed < 0:
         raise CampaignError(f"--seed {c.seed}: the campaign seed must be 0 or more")
     base = load_config(list(c.config_files), list(c.overrides))

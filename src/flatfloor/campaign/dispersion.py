@@ -232,7 +232,8 @@ class Dispersion:
 
 
 def _fail(text: str, problem: str) -> CampaignError:
-    return CampaignError(f"--disperse {text!r}: {problem}")
+    shown = text if len(text) <= 120 else text[:100] + f"… ({len(text)} characters)"
+    return CampaignError(f"--disperse {shown!r}: {problem}")
 
 
 _KEY = re.compile(r"(?P<key>seed|[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*)"
@@ -276,11 +277,25 @@ def _tokens(text: str, expr: str) -> list[tuple[str, Value]]:
     return out
 
 
+MAX_NESTING = 8
+"""The deepest lists a dispersion expression may nest (``choice([[1, 2], [3, 4]])``: 2)."""
+
+MAX_EXPRESSION = 10_000
+"""The longest dispersion expression [characters]."""
+
+INT_RANGE = (-(2**63), 2**63 - 1)
+"""The integers ``randint`` can draw (numpy's int64)."""
+
+
 class _Parser:
     def __init__(self, text: str, expr: str) -> None:
         self.text = text
+        if len(expr) > MAX_EXPRESSION:
+            raise _fail(text, f"the expression is {len(expr)} characters long (at most "
+                              f"{MAX_EXPRESSION})")
         self.toks = _tokens(text, expr)
         self.i = 0
+        self.depth = 0
 
     def peek(self) -> tuple[str, Value] | None:
         return self.toks[self.i] if self.i < len(self.toks) else None
@@ -315,7 +330,12 @@ class _Parser:
         kind, v = self.take()
         if kind == "punct":
             if v == "[":
-                return self.values_until("]")
+                self.depth += 1
+                if self.depth > MAX_NESTING:
+                    raise _fail(self.text, f"lists nested more than {MAX_NESTING} deep")
+                items = self.values_until("]")
+                self.depth -= 1
+                return items
             raise _fail(self.text, f"expected a value, found {v!r}")
         return _scalar(v) if kind == "word" else v
 
@@ -372,6 +392,11 @@ def _distribution(text: str, name: str, args: list[Value]) -> Distribution:
         return Seed()
     if name == "randint":
         lo, hi = _numbers(text, name, args, integer=True)
+        for v in (lo, hi):
+            if not INT_RANGE[0] <= v <= INT_RANGE[1]:
+                raise _fail(text, f"randint: {v} is outside the 64-bit integers")
+        if hi - lo >= 2**63:
+            raise _fail(text, "randint: the range is wider than 2^63")
         if lo > hi:
             raise _fail(text, f"randint: low {lo} is above high {hi}")
         return RandInt(lo, hi)

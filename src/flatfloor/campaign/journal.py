@@ -145,6 +145,41 @@ class Journal:
             raise
         return cls(path, header, records, fh)
 
+    @classmethod
+    def holds(cls, out_dir: Path, header: dict[str, Any]) -> bool:
+        """Whether ``out_dir`` holds the journal of the campaign ``header`` (False if it has
+        no journal).
+
+        Raises
+        ------
+        CampaignError : its journal belongs to another campaign, or is not a journal.
+        """
+        path = out_dir / JOURNAL_NAME
+        if not path.is_file():
+            return False
+        data = path.read_bytes().split(b"\n", 1)[0]
+        try:
+            first = json.loads(data) if data else None
+        except ValueError:
+            first = None
+        if first is None:
+            return False
+        cls._check_header(path, first, header)
+        return True
+
+    @staticmethod
+    def _check_header(path: Path, first: Any, header: dict[str, Any]) -> None:
+        if not isinstance(first, dict) or first.get("type") != "campaign":
+            raise CampaignError(
+                f"{path}: not a flatfloor campaign journal; use --fresh to replace it"
+            )
+        if first.get("fingerprint") != header["fingerprint"]:
+            diff = ", ".join(_differences(first, header)) or "fingerprint"
+            raise CampaignError(
+                f"--out {path.parent} holds another campaign ({_describe(first)}); this one "
+                f"differs in {diff}: use --fresh to discard it, or another --out"
+            )
+
     @staticmethod
     def _read(path: Path, header: dict[str, Any]) -> dict[int, RunRecord] | None:
         """The records of an existing journal of this campaign; None if it has no line."""
@@ -157,16 +192,7 @@ class Journal:
             first = json.loads(lines[0]) if lines else None
         except ValueError:
             first = None
-        if not isinstance(first, dict) or first.get("type") != "campaign":
-            raise CampaignError(
-                f"{path}: not a flatfloor campaign journal; use --fresh to replace it"
-            )
-        if first.get("fingerprint") != header["fingerprint"]:
-            diff = ", ".join(_differences(first, header)) or "fingerprint"
-            raise CampaignError(
-                f"--out {path.parent} holds another campaign ({_describe(first)}); this one "
-                f"differs in {diff}: use --fresh to discard it, or another --out"
-            )
+        Journal._check_header(path, first, header)
         records: dict[int, RunRecord] = {}
         for n, line in enumerate(lines[1:], start=2):
             if not line.strip():

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import shlex
+import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -31,12 +32,13 @@ from flatfloor._version import __version__
 from flatfloor.atomic import atomic_write_text
 from flatfloor.campaign.backends import WORKER_ENVIRONMENT, Backend, LocalBackend
 from flatfloor.campaign.definition import Campaign, ResolvedCampaign, RunSpec, resolve
+from flatfloor.campaign.errors import CampaignError
 from flatfloor.campaign.journal import JOURNAL_NAME, Journal
 from flatfloor.campaign.plots import SCATTER_METRICS, save_campaign_figures
 from flatfloor.campaign.report import render_summary_html
 from flatfloor.campaign.stats import CampaignTable, summarize
 from flatfloor.config import config_to_dict
-from flatfloor.io.outputs import prepare_out_dir
+from flatfloor.io.folder import OutputFolder
 
 __all__ = ["CampaignReport", "run_campaign", "reproduce_command", "SUMMARY_FILES"]
 
@@ -110,15 +112,6 @@ def _notable(resolved: ResolvedCampaign, table: CampaignTable,
     ]
 
 
-def _remove_summaries(out: Path) -> None:
-    for name in SUMMARY_FILES:
-        (out / name).unlink(missing_ok=True)
-    figs = out / "figures"
-    if figs.is_dir():
-        for p in [*figs.glob("histograms.png"), *figs.glob("scatter_*.png")]:
-            p.unlink(missing_ok=True)
-
-
 def _progress(total: int, done: int, failed: int, description: str) -> Any:
     # rich only when a progress bar is shown: a sweep without one never imports it
     from rich.console import Console
@@ -175,46 +168,69 @@ def run_campaign(
     ------
     CampaignError, ConfigError, FloorMapError : before anything runs, for any bad input or
         any run whose draw the config rejects; afterwards, only for a lost worker.
-    KeyboardInterrupt : the finished runs are journaled; run again to resume.
+    KeyboardInterrupt : the finished runs are journaled in ``out.partial/``; run again to
+        resume.
+
+    The folder is built whole (:class:`~flatfloor.io.folder.OutputFolder`): a sweep stopped
+    part-way (``stop_after``, Ctrl-C, SIGTERM, a kill) leaves its journal in ``out.partial/``,
+    and the same call resumes from it (or from the journal of a finished campaign in
+    ``out``, to extend it or retry its failed runs); ``out`` is replaced only when complete.
     """
     say = log or (lambda _msg: None)
     resolved = resolve(campaign)
     resolved.validate()
-    out = prepare_out_dir(out)
     backend = backend or LocalBackend()
     t0 = time.perf_counter()
+    header = resolved.header()
+    final = Path(out)
+
+    def same_campaign(folder: Path) -> bool:
+        return not fresh and Journal.holds(folder, header)
+
     report: CampaignReport
-    with Journal.open(out, resolved.header(), fresh=fresh) as journal:
-        if fresh:
-            _remove_summaries(out)
-        done = {i for i, r in journal.records.items()
-                if i < campaign.runs and (r.ok or not retry_failed)}
-        todo = [i for i in range(campaign.runs) if i not in done]
-        report = CampaignReport(out, resolved, CampaignTable([], [], []),
-                                from_journal=len(done))
-        if done:
-            say(f"resuming {out / JOURNAL_NAME}: {len(done)} of {campaign.runs} runs done")
-        if todo:
-            say(f"running {len(todo)} run{'s' if len(todo) > 1 else ''} of "
-                f"{campaign.scenario} on {backend.description}")
-            specs = (resolved.spec(i) for i in todo)  # made as the backend takes them
-            _execute(backend, specs, len(todo), journal, report, campaign, done, progress,
-                     stop_after)
-        table = CampaignTable.build(journal.records, resolved.columns, campaign.criteria,
-                                    campaign.runs)
-    report.table = table
-    if report.interrupted:
-        return report
-    elapsed = time.perf_counter() - t0
-    summary = _summary(resolved, table, backend, report, elapsed)
-    report.summary = summary
-    atomic_write_text(out / "runs.csv", table.to_csv())
-    if figures:
-        report.figures = save_campaign_figures(table, campaign.criteria, out / "figures")
-    text = json.dumps(summary, indent=2, allow_nan=False, ensure_ascii=False)
-    atomic_write_text(out / "summary.json", text + "\n")
-    page = render_summary_html(summary, report.figures)
-    atomic_write_text(out / "summary.html", page)
+    with OutputFolder(final, f"sweep {campaign.scenario} --runs {campaign.runs}",
+                      overwrite=fresh, accept=same_campaign, say=say) as folder:
+        work = folder.building
+        if not fresh:  # resume: the journal of a stopped sweep, else of the finished one
+            for src in (folder.partial, folder.path):
+                if (src / JOURNAL_NAME).is_file() and Journal.holds(src, header):
+                    shutil.copyfile(src / JOURNAL_NAME, work / JOURNAL_NAME)
+                    break
+        with Journal.open(work, header) as journal:
+            done = {i for i, r in journal.records.items()
+                    if i < campaign.runs and (r.ok or not retry_failed)}
+            todo = [i for i in range(campaign.runs) if i not in done]
+            report = CampaignReport(folder.path, resolved, CampaignTable([], [], []),
+                                    from_journal=len(done))
+            if done:
+                say(f"resuming {final / JOURNAL_NAME}: {len(done)} of {campaign.runs} runs done")
+            if todo:
+                say(f"running {len(todo)} run{'s' if len(todo) > 1 else ''} of "
+                    f"{campaign.scenario} on {backend.description}")
+                specs = (resolved.spec(i) for i in todo)  # made as the backend takes them
+                _execute(backend, specs, len(todo), journal, report, campaign, done,
+                         progress, stop_after)
+            table = CampaignTable.build(journal.records, resolved.columns,
+                                        campaign.criteria, campaign.runs)
+        report.table = table
+        if report.interrupted:
+            report.out = folder.abandon("interrupted")
+            return report
+        elapsed = time.perf_counter() - t0
+        summary = _summary(resolved, table, backend, report, elapsed)
+        report.summary = summary
+        atomic_write_text(work / "runs.csv", table.to_csv())
+        if figures:
+            report.figures = save_campaign_figures(table, campaign.criteria, work / "figures")
+        text = json.dumps(summary, indent=2, allow_nan=False, ensure_ascii=False)
+        atomic_write_text(work / "summary.json", text + "\n")
+        page = render_summary_html(summary, report.figures)
+        atomic_write_text(work / "summary.html", page)
+        folder.commit()
+    with contextlib.suppress(CampaignError):  # a stopped sweep resumed and finished
+        if Journal.holds(folder.partial, header):
+            shutil.rmtree(folder.partial, ignore_errors=True)
+    report.figures = [folder.path / p.relative_to(work) for p in report.figures]
     return report
 
 

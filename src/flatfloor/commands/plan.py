@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.errors import FlatfloorError
+from flatfloor.paths import check_path
 
 
 def parse_state(text: str, option: str) -> NDArray[np.float64]:
@@ -65,7 +66,7 @@ def run_plan(args: argparse.Namespace) -> int:
         raise FlatfloorError(f"--duration: must be a positive number of seconds, got {duration}")
     if args.knots is not None and args.knots < 3:
         raise FlatfloorError(f"--knots: must be at least 3, got {args.knots}")
-    out = Path(args.out)
+    out = check_path(args.out, "--out")
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise FlatfloorError(f"--out: folder {str(folder)!r} does not exist")

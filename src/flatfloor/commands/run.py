@@ -100,9 +100,12 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
     table.add_column("this run", justify="right", style="bold", no_wrap=True)
     if paper is not None:
         table.add_column("paper", justify="right", style="dim", no_wrap=True)
-    rows = (("e_x_m", "e_x [cm]", 100), ("e_y_m", "e_y [cm]", 100), ("e_xy_m", "e_xy [cm]", 100),
+    rows = (("e_x_m", "e_x [cm]", 100), ("e_y_m", "e_y [cm]", 100),
+            ("e_xy_paper_m", "e_|x,y| = √(e_x² + e_y²) [cm]", 100),
+            ("e_xy_m", "e_xy = mean ‖e‖ [cm]", 100),
             ("e_theta_deg", "e_θ [°]", 1), ("max_e_xy_m", "max e_xy [cm]", 100),
             ("firings_per_s", "firings [1/s]", 1), ("impulse_Ns", "impulse [N s]", 1),
+            ("impulse_ratio", "impulse / least impulse", 1),
             ("valve_open_s", "valve-open time [s]", 1),
             ("wheel_saturated_s", "wheel saturated [s]", 1), ("duration_s", "duration [s]", 1),
             ("wall_time_s", "wall time [s]", 1), ("plan_time_s", "planning time [s]", 1))

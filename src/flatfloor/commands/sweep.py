@@ -19,8 +19,9 @@ dispersions (--disperse KEY=EXPR, repeatable; KEY any config key, KEY[i] one ele
   a numeric distribution on a list key (plant.thruster_force_scale) draws every element.
 success criteria (--success METRIC<BOUND, repeatable, ANDed): e.g. e_xy_m<0.05
 
-The campaign is journaled in DIR/runs.jsonl: the same command resumes it (finished runs are
-not recomputed); a folder holding another campaign is refused unless --fresh.
+The campaign is journaled in runs.jsonl (in DIR.partial/ until every run is done, then the
+whole folder moves to DIR): the same command resumes it (finished runs are not recomputed);
+a folder holding another campaign is refused unless --fresh.
 """
 
 
@@ -51,8 +52,9 @@ def add_sweep_parser(
                        help="local worker processes (default: the usable cores)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                        help="run on this Dask distributed scheduler instead")
-    p.add_argument("--fresh", action="store_true",
-                   help="discard the campaign journaled in --out and start over")
+    p.add_argument("--fresh", "--overwrite", dest="fresh", action="store_true",
+                   help="discard the campaign journaled in --out and start over (it is "
+                        "replaced once the new one is complete)")
     p.add_argument("--retry-failed", action="store_true",
                    help="when resuming, run again the runs that ended in an error")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -98,8 +100,8 @@ def run_sweep(args: argparse.Namespace) -> int:
             figures=not args.no_figures, log=log,
         )
     except KeyboardInterrupt:
-        print(f"flatfloor: interrupted; the finished runs are in {args.out}/{JOURNAL_NAME}: "
-              "run the same command to resume", file=sys.stderr)
+        print(f"flatfloor: interrupted; the finished runs are in {args.out}.partial/"
+              f"{JOURNAL_NAME}: run the same command to resume", file=sys.stderr)
         return 130
     out = report.out
     print(f"{args.scenario}: {_summary_line(report)}")

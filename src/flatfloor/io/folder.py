@@ -27,7 +27,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from flatfloor.errors import FlatfloorError
+from flatfloor.errors import FlatfloorError, Terminated
+from flatfloor.paths import NAME_MAX, check_path
 
 try:
     import fcntl
@@ -39,34 +40,6 @@ MARKER = ".flatfloor.json"
 
 LEGACY_OUTPUTS = ("metrics.json", "log.mcap", "report.html", "runs.jsonl", "summary.json")
 """Files that mark a folder written by a flatfloor from before :data:`MARKER`."""
-
-NAME_MAX = 255
-PATH_MAX = 4096
-
-
-def check_path(path: str | Path, option: str) -> Path:
-    """``path`` as a Path, refused with a one-line error if the system cannot hold it.
-
-    Raises
-    ------
-    FlatfloorError : a component longer than 255 bytes, a path longer than 4096 bytes, or a
-        NUL byte — naming ``option``.
-    """
-    text = os.fspath(path)
-    if "\0" in text:
-        raise FlatfloorError(f"{option}: the path holds a NUL byte")
-    raw = os.fsencode(text)
-    if len(raw) > PATH_MAX:
-        raise FlatfloorError(f"{option}: the path is {len(raw)} bytes long (at most {PATH_MAX})")
-    for part in raw.split(b"/"):
-        if len(part) > NAME_MAX:
-            shown = os.fsdecode(part[:24]) + "…"
-            raise FlatfloorError(
-                f"{option}: the path component {shown!r} is {len(part)} bytes long "
-                f"(at most {NAME_MAX})"
-            )
-    return Path(text)
-
 
 def is_result_folder(path: Path) -> bool:
     """Whether ``path`` is a folder that a flatfloor command wrote."""
@@ -116,6 +89,10 @@ class OutputFolder:
                  say: Callable[[str], None] = _say) -> None:
         self.path = Path(os.path.abspath(check_path(path, option)))
         self.shown = Path(path)
+        if len(os.fsencode(self.path.name)) > NAME_MAX - 32:
+            raise FlatfloorError(
+                f"{option} {path}: the folder's name is {len(os.fsencode(self.path.name))} bytes "
+                f"long; at most {NAME_MAX - 32} (it is built beside as .NAME.building-PID)")
         self.command = command
         self.option = option
         self.overwrite = overwrite
@@ -166,6 +143,8 @@ class OutputFolder:
 
     @staticmethod
     def _reason(exc: BaseException | None) -> str:
+        if isinstance(exc, Terminated):
+            return "terminated (SIGTERM)"
         if isinstance(exc, KeyboardInterrupt):
             return "interrupted"
         if exc is None:
@@ -185,6 +164,13 @@ class OutputFolder:
             _remove(old)
         self._committed = True
         return self.path
+
+    def abandon(self, reason: str) -> Path:
+        """Stop building without an error: move what is built to ``DIR.partial/`` (a
+        campaign stopped part-way, to resume) and return that path."""
+        self._keep_partial(reason)
+        self._committed = True
+        return self.partial
 
     # ------------------------------------------------------------------ parts
 

@@ -117,9 +117,40 @@ def sensor_periods(cfg: Config) -> list[int]:
     return [checked_period(k, r, cfg.sim.dt) for k, r in rate_keys(cfg)[1:]]
 
 
+def check_timing(scenario: Scenario, cfg: Config) -> tuple[int, list[int], float]:
+    """The controller's period [ns], the sensors' periods [ns] and the run's duration [s],
+    each checked: whole numbers of physics steps, a duration of at most
+    :data:`MAX_DURATION_S`. A one-line ConfigError naming the key otherwise."""
+    period = checked_period("controller.rate", cfg.controller.rate, cfg.sim.dt)
+    periods = sensor_periods(cfg)
+    duration_s = float(scenario.duration(cfg))
+    if not math.isfinite(duration_s) or duration_s > MAX_DURATION_S:
+        raise ConfigError(f"scenario.duration: the run would last {duration_s:g} s; at most "
+                          f"{MAX_DURATION_S:g} s")
+    return period, periods, duration_s
+
+
+MAX_START_SPEED = 10.0
+"""The fastest start accepted [m/s] (ten times the planner's default speed bound)."""
+
+MAX_START_RATE = 2 * math.pi
+"""The fastest start turn rate accepted [rad/s] (one turn a second)."""
+
+
 def check_start_on_floor(cfg: Config, model: Platform) -> None:
     """A start outside the usable floor is a bad input."""
     x0 = cfg.scenario.initial_state
+    speed = math.hypot(x0[3], x0[4])
+    if speed > MAX_START_SPEED:
+        raise ConfigError(f"scenario.initial_state: a speed of {speed:g} m/s; a start may move "
+                          f"at most {MAX_START_SPEED:g} m/s")
+    if abs(x0[5]) > MAX_START_RATE:
+        raise ConfigError(f"scenario.initial_state: a turn rate of {x0[5]:g} rad/s; a start "
+                          f"may turn at most {MAX_START_RATE:g} rad/s")
+    limit = cfg.plant.wheel_speed_limit
+    if abs(x0[6]) > limit:
+        raise ConfigError(f"scenario.initial_state: a wheel speed of {x0[6]:g} rad/s beyond "
+                          f"the wheel's limit {limit:g} rad/s (plant.wheel_speed_limit)")
     half = np.array(cfg.floor.area) / 2 - model.radius
     if abs(x0[0]) > half[0] or abs(x0[1]) > half[1]:
         raise ConfigError(
@@ -148,12 +179,7 @@ def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True
     if mission is None and cfg.sim.runtime.type == "zenoh":
         raise ConfigError(
             f"sim.runtime.type: {sc.name} has no control nodes; run it in one process")
-    period = checked_period("controller.rate", cfg.controller.rate, cfg.sim.dt)
-    periods = sensor_periods(cfg)
-    duration_s = float(sc.duration(cfg))
-    if not math.isfinite(duration_s) or duration_s > MAX_DURATION_S:
-        raise ConfigError(f"scenario.duration: the run would last {duration_s:g} s; at most "
-                          f"{MAX_DURATION_S:g} s")
+    period, periods, duration_s = check_timing(sc, cfg)
     return RunDescription(
         scenario=sc,
         cfg=cfg,

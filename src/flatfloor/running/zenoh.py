@@ -14,7 +14,8 @@
    executor, node order and messages as in one process, so the run is the same bit for bit;
 4. the supervisor watches the processes: when one dies the run ends with a one-line message
    naming it (exit status 1), the simulator writes what it recorded up to then, and every
-   process is stopped; Ctrl-C (or SIGTERM) stops them all the same way (exit status 130);
+   process is stopped; Ctrl-C (or SIGTERM) stops them all the same way (exit status 130, or
+   143 for SIGTERM);
 5. it reads the simulator's record and returns the run's outcome, as the in-process run
    does; the command writes ``metrics.json``, ``timeseries.csv`` … from it.
 
@@ -42,7 +43,7 @@ import zenoh
 from flatfloor.analysis.result import SimResult
 from flatfloor.config import config_to_dict
 from flatfloor.control.trajectory import Trajectory
-from flatfloor.errors import ConfigError
+from flatfloor.errors import ConfigError, Terminated
 from flatfloor.messages.ros import decode
 from flatfloor.messages.types import Message
 from flatfloor.running.description import RunDescription
@@ -319,6 +320,10 @@ def run_zenoh(
                     children.wait("simulator", STOP_GRACE_S)
                     break
                 time.sleep(0.05)
+        except Terminated:
+            failure, status = "terminated (SIGTERM)", 143
+            children.signal("simulator", signal.SIGINT)
+            children.wait("simulator", STOP_GRACE_S)
         except KeyboardInterrupt:
             failure, status = "interrupted (Ctrl-C)", 130
             children.signal("simulator", signal.SIGINT)
