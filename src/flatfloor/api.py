@@ -24,7 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 from flatfloor import config as _config
 from flatfloor.config import Config
 from flatfloor.control.planner import Planner, PlanResult
-from flatfloor.io.outputs import prepare_out_dir, timeseries_columns
+from flatfloor.io.folder import OutputFolder
+from flatfloor.io.outputs import timeseries_columns
 from flatfloor.running.description import describe
 from flatfloor.running.record import DATA_FILES, RecordedRun, record, write_views
 from flatfloor.scenarios import registry
@@ -96,15 +97,23 @@ class Run:
                               ) from None
         return pd.DataFrame(self.timeseries)
 
-    def save(self, directory: str | Path) -> Path:
+    def save(self, directory: str | Path, overwrite: bool = False) -> Path:
         """Write the files ``flatfloor run SCENARIO --out directory`` writes for this run:
         ``metrics.json``, ``timeseries.csv``, ``events.json``, ``log.mcap``, ``figures/*.png``
-        and ``report.html``. Returns the folder."""
-        out = prepare_out_dir(directory)
-        for name in DATA_FILES:
-            shutil.copyfile(Path(self._folder.name) / name, out / name)
-        write_views(self._recorded, out)
-        return out
+        and ``report.html``, the folder built whole as the command builds it (an earlier
+        result there is replaced only with ``overwrite``). Returns the folder.
+
+        Raises
+        ------
+        flatfloor.errors.FlatfloorError : the folder holds an earlier result (without
+            ``overwrite``), files flatfloor did not write, or cannot be written.
+        """
+        with OutputFolder(directory, f"run {self.scenario}", overwrite=overwrite) as folder:
+            for name in DATA_FILES:
+                shutil.copyfile(Path(self._folder.name) / name, folder.building / name)
+            write_views(self._recorded, folder.building, label=folder.path.name,
+                        source=Path(directory) / "log.mcap")
+            return folder.commit()
 
     def __repr__(self) -> str:
         m = self.metrics

@@ -143,6 +143,9 @@ def _children(node: yaml.Node) -> list[yaml.Node]:
 
 
 def _error(e: yaml.YAMLError, source: str) -> ConfigError:
+    if isinstance(e, yaml.reader.ReaderError):
+        return ConfigError(f"{source}: holds the character {e.character:#06x}, which YAML does "
+                           "not allow")
     mark = getattr(e, "problem_mark", None)
     where = f" line {mark.line + 1}" if mark is not None else ""
     problem = getattr(e, "problem", None) or "invalid YAML"
@@ -156,7 +159,10 @@ def loads(text: str, source: str) -> Any:
     ------
     ConfigError : invalid YAML, a duplicate key, a document too large once expanded.
     """
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)
+    except yaml.YAMLError as e:  # the reader checks the characters first
+        raise _error(e, source) from None
     try:
         try:
             node = loader.get_single_node()

@@ -11,8 +11,9 @@ import time
 import numpy as np
 import pytest
 
+from flatfloor.analysis.effort import FloorLoad
 from flatfloor.analysis.figure_worker import FigureWorker
-from flatfloor.analysis.figures import RUN_FIGURES, save_figures
+from flatfloor.analysis.figures import RUN_FIGURES, figure_names, save_figures
 from flatfloor.analysis.result import SimResult
 
 
@@ -41,12 +42,18 @@ def _gone(pid: int) -> bool:
     return False
 
 
+def _load(r: SimResult) -> FloorLoad:
+    return FloorLoad(r.t, np.column_stack((np.sin(r.t), np.cos(r.t))), 0.3 * np.sin(r.t / 3),
+                     np.clip(r.t / 30, -2.95, 2.95), 2.95)
+
+
 def test_worker_draws_the_in_process_figures(tmp_path):
     r = _result()
-    expected = save_figures(r, tmp_path / "here", 60.0)
+    load = _load(r)
+    expected = save_figures(r, tmp_path / "here", 60.0, load=load)
     worker = _worker()
     pid = worker.pid
-    paths = worker.save(r, tmp_path / "there", 60.0)
+    paths = worker.save(r, tmp_path / "there", 60.0, load)
     assert [p.stem for p in paths] == list(RUN_FIGURES) == [p.stem for p in expected]
     for a, b in zip(expected, paths, strict=True):
         assert b.parent == tmp_path / "there"
@@ -60,7 +67,7 @@ def test_a_lost_worker_means_figures_drawn_in_process(tmp_path):
     os.kill(worker.pid, signal.SIGKILL)
     time.sleep(0.05)
     paths = worker.save(_result(), tmp_path, None)
-    assert [p.stem for p in paths] == list(RUN_FIGURES)
+    assert [p.stem for p in paths] == figure_names(None)  # without a floor load: no floor_wheel
     assert all(p.is_file() for p in paths)
 
 

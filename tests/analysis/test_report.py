@@ -43,7 +43,8 @@ def coast_run(tmp_path_factory):
 def test_run_writes_log_and_report(circle_run):
     names = {p.name for p in circle_run.iterdir()}
     assert {"metrics.json", "timeseries.csv", "log.mcap", "report.html", "figures"} <= names
-    assert not any(n.endswith((".tmp", ".partial.mcap")) or n.startswith(".") for n in names)
+    assert not any(n.endswith((".tmp", ".partial.mcap")) or n.startswith(".") for n in names
+                   if n != ".flatfloor.json")  # the marker of a complete result
     page = (circle_run / "report.html").read_text()
     assert "http://" not in page and "https://" not in page  # nothing fetched from a network
     assert page.count("data:image/png;base64,") >= 6  # the figures and the floor map

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flatfloor.analysis.figures import decimated
+from flatfloor.analysis.figures import RUN_FIGURES, decimated
 from flatfloor.analysis.metrics import CHUNK_ROWS, MetricsAccumulator, compute_metrics
 from flatfloor.analysis.result import ResultKeeper, SimResult
 from flatfloor.io.outputs import TimeseriesWriter, read_timeseries, write_timeseries
@@ -187,7 +187,7 @@ def test_long_run_thinned_in_memory_complete_on_disk(tmp_path, monkeypatch) -> N
     assert main(["report", str(thin / "log.mcap"), "--out", str(tmp_path / "rep")]) == 0
     assert (tmp_path / "rep" / "metrics.json").read_bytes() == (thin / "metrics.json").read_bytes()
     assert (thin / "report.html").stat().st_size > 0
-    assert len(list((thin / "figures").glob("*.png"))) == 6
+    assert len(list((thin / "figures").glob("*.png"))) == len(RUN_FIGURES)
 
 
 def _python_csv(table: np.ndarray) -> str:

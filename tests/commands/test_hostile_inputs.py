@@ -466,7 +466,8 @@ def test_a_truncated_png_is_refused(tmp_path, capsys):
     (tmp_path / "short.png").write_bytes(png)
     line = one_line_error(capsys, main([*COAST, "--floor", str(tmp_path / "short.png"),
                                         "--out", str(tmp_path / "o")]))
-    assert "its pixel data holds 100 rows; the header says 129" in line
+    assert "is a corrupt or truncated PNG (its pixel data holds 100 rows; the header says 129)" \
+        in line
 
 
 def test_debug_keeps_the_exit_status(tmp_path, capsys):

@@ -31,6 +31,11 @@ ended the message with 4 pad bytes. CDR aligns only elements that are written (F
 rmw of ROS 2, and mcap_ros2 alike), so these messages are now 4 bytes shorter; both forms
 decode to the same message."""
 
+GROWN = {"PlantStats": 16}
+"""Cases whose message gained trailing float64 fields since (PlantStats: ``gas_used`` and
+``gas_usable``, 0 in the golden case): today's bytes are the golden ones followed by that many
+zero bytes, and the golden (older, shorter) bytes still decode, with those fields 0."""
+
 
 def _vals(k: int, seed: int) -> np.ndarray:
     """k values that are exact in binary (the same on every machine)."""
@@ -106,6 +111,8 @@ def test_the_bytes_are_todays(name):
     want = bytes.fromhex(GOLDEN[name])
     if name in PADDED_EMPTY_FORCES:
         assert want[-4:] == bytes(4) and got == want[:-4]
+    elif name in GROWN:
+        assert got == want + bytes(GROWN[name])
     else:
         assert got == want
 

@@ -139,13 +139,15 @@ def test_what_others_use_is_derived_from_the_registry():
 def test_the_plant_statistics_are_the_one_message():
     from flatfloor.sim.plant import ActuatorTotals
 
-    totals = ActuatorTotals(impulse_Ns=1.5, valve_open_s=0.25)
+    totals = ActuatorTotals(impulse_Ns=1.5, valve_open_s=0.25, gas_usable_kg=4.0)
     totals.wheel_saturated_s += 2.0
-    assert vars(totals) == {"impulse_Ns": 1.5, "valve_open_s": 0.25, "wheel_saturated_s": 2.0}
+    totals.gas_used_kg += 0.5
+    assert vars(totals) == {"impulse_Ns": 1.5, "valve_open_s": 0.25, "wheel_saturated_s": 2.0,
+                            "gas_used_kg": 0.5, "gas_usable_kg": 4.0}
     msg = totals.message(7)
     assert type(msg) is T.PlantStats and ros.PlantStats is T.PlantStats
-    assert (msg.stamp_ns, msg.impulse_Ns, msg.valve_open_s, msg.wheel_saturated_s) == (
-        7, 1.5, 0.25, 2.0)
+    assert (msg.stamp_ns, msg.impulse_Ns, msg.valve_open_s, msg.wheel_saturated_s,
+            msg.gas_used_kg, msg.gas_usable_kg) == (7, 1.5, 0.25, 2.0, 0.5, 4.0)
     assert spec_of(T.PlantStats).ros_type == "flatfloor_msgs/PlantStats"
 
 

@@ -256,7 +256,9 @@ def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # closed links in TIME_WAIT
         s.bind(("127.0.0.1", port))
         s.listen()
-    # what ran is kept
+    # what ran is kept, beside the folder (which a complete run alone creates)
+    assert not out.exists()
+    out = out.with_name(out.name + ".partial")
     m = json.loads((out / "metrics.json").read_text())
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert 10 < len(rows) < 302 and m["e_xy_m"] is not None
@@ -279,7 +281,9 @@ def test_ctrl_c_stops_every_process_and_keeps_what_ran(tmp_path):
     alive = [p for p in pids if psutil.pid_exists(p)
              and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
     assert alive == []
-    assert len((out / "timeseries.csv").read_text().splitlines()) > 2
+    kept = out.with_name(out.name + ".partial")
+    assert not out.exists()
+    assert len((kept / "timeseries.csv").read_text().splitlines()) > 2
 
 
 def test_a_node_runs_on_its_own_against_external_topics(bus, tmp_path):

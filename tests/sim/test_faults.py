@@ -19,7 +19,7 @@ SHORT = ["--set", "scenario.states=8", "--floor", "default"]  # a 40 s lap
 
 def run(tmp_path, *args) -> tuple[dict, list]:
     out = tmp_path / "run"
-    assert main(["run", "circle", "--out", str(out), *SHORT, *args]) == 0
+    assert main(["run", "circle", "--out", str(out), "--overwrite", *SHORT, *args]) == 0
     return (json.loads((out / "metrics.json").read_text()),
             json.loads((out / "events.json").read_text()))
 

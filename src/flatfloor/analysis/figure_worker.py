@@ -1,11 +1,11 @@
 """A run's figures drawn in other processes, matplotlib imported while the run goes.
 
-Importing matplotlib takes about half a second and drawing a run's six figures about a second,
+Importing matplotlib takes about half a second and drawing a run's seven figures about a second,
 both after the run, on one core. :meth:`FigureWorker.start` forks a process before the run
 (Linux, at least two cores, and only while this process has a single thread, so the fork is
 safe): it imports matplotlib and draws a small figure (fonts, caches) while the run goes on,
 then waits. At the end :meth:`FigureWorker.save` hands it the run's samples; it forks once more
-and the two processes draw half of the figures each, with :func:`save_figures` (the same code,
+and the two processes draw about half of the figures each, with :func:`save_figures` (the same code,
 so the same files as in-process). Whatever goes wrong in the workers, the figures are then
 drawn in-process.
 """
@@ -20,10 +20,12 @@ import sys
 import threading
 from pathlib import Path
 
-from flatfloor.analysis.figures import RUN_FIGURES, save_figures
+from flatfloor.analysis.effort import FloorLoad
+from flatfloor.analysis.figures import figure_names, save_figures
 from flatfloor.analysis.result import SimResult
 
-SPLIT = (("coordinates", "wheel", "thrusters"), ("ground_track", "velocities", "errors"))
+SPLIT = (("coordinates", "wheel", "thrusters"), ("ground_track", "velocities", "errors",
+                                                  "floor_wheel"))
 """The figures each of the two drawing processes draws (about the same work each)."""
 
 
@@ -59,23 +61,24 @@ def _warm_up() -> None:
     fig.savefig(io.BytesIO(), dpi=20)
 
 
-def _draw(job: tuple[SimResult, Path, float | None]) -> list[Path]:
+def _draw(job: tuple[SimResult, Path, float | None, FloorLoad | None]) -> list[Path]:
     """Draw the figures of ``job`` in this process and a child of it, half each."""
-    result, out_dir, speed_limit = job
+    result, out_dir, speed_limit, load = job
     pid = os.fork()
     if pid == 0:  # pragma: no cover - the second drawing process
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         code = 1
         try:
-            save_figures(result, out_dir, speed_limit, SPLIT[1])
+            save_figures(result, out_dir, speed_limit, SPLIT[1], load)
             code = 0
         finally:
             os._exit(code)
-    mine = save_figures(result, out_dir, speed_limit, SPLIT[0])
+    mine = save_figures(result, out_dir, speed_limit, SPLIT[0], load)
     _, status = os.waitpid(pid, 0)
     if status != 0:
-        save_figures(result, out_dir, speed_limit, SPLIT[1])
+        save_figures(result, out_dir, speed_limit, SPLIT[1], load)
     paths = {p.stem: p for p in mine}
-    return [paths.get(name, out_dir / f"{name}.png") for name in RUN_FIGURES]
+    return [paths.get(name, out_dir / f"{name}.png") for name in figure_names(load)]
 
 
 def _serve(job_fd: int, reply_fd: int) -> None:  # pragma: no cover - the worker process
@@ -112,6 +115,9 @@ class FigureWorker:
                 os.close(fd)
             return None
         if pid == 0:  # pragma: no cover - the worker process
+            # SIGTERM kills the worker outright, whatever handler the parent had: it may be
+            # stopped while blocked where no Python handler could run
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
             code = 1
             try:
                 os.close(job_w)
@@ -124,10 +130,10 @@ class FigureWorker:
         os.close(reply_w)
         return cls(pid, job_w, reply_r)
 
-    def save(self, result: SimResult, out_dir: Path, speed_limit: float | None = None
-             ) -> list[Path]:
-        """Draw the figures of ``result`` into ``out_dir`` as :func:`save_figures` does;
-        return their paths."""
+    def save(self, result: SimResult, out_dir: Path, speed_limit: float | None = None,
+             load: FloorLoad | None = None) -> list[Path]:
+        """Draw the figures of ``result`` (and ``load``) into ``out_dir`` as
+        :func:`save_figures` does; return their paths."""
         samples = SimResult(result.t, result.x, result.x_ref, result.x_est, result.y,
                             result.u)  # without meta: the figures do not need it
         paths: list[Path] | None = None
@@ -135,7 +141,7 @@ class FigureWorker:
             if self._job_fd is None or self._reply_fd is None:
                 raise OSError("the figure worker is closed")
             out_dir.mkdir(parents=True, exist_ok=True)
-            _write_all(self._job_fd, pickle.dumps((samples, out_dir, speed_limit)))
+            _write_all(self._job_fd, pickle.dumps((samples, out_dir, speed_limit, load)))
             os.close(self._job_fd)
             self._job_fd = None
             reply = _read_all(self._reply_fd)  # to its end: the worker has exited
@@ -149,7 +155,8 @@ class FigureWorker:
             paths = None
         finally:
             self.close()
-        return paths if paths is not None else save_figures(result, out_dir, speed_limit)
+        return paths if paths is not None else save_figures(result, out_dir, speed_limit,
+                                                            load=load)
 
     def close(self) -> None:
         """Stop the worker (if it is still waiting) and reap it (idempotent)."""

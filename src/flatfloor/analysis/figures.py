@@ -4,11 +4,14 @@ calls ``plt.show()``."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
+from flatfloor.analysis.effort import FloorLoad
 from flatfloor.analysis.result import SimResult
 from flatfloor.atomic import atomic_write_with
 from flatfloor.model.se2 import wrap
@@ -183,13 +186,58 @@ def plot_thrusters(result: SimResult, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def decimated(result: SimResult, max_points: int = 2048) -> SimResult:
+def plot_floor_wheel(load: FloorLoad, fig: Figure | None = None) -> Figure:
+    """The floor's force on the platform (world x, y and its magnitude) [N] and its torque
+    about the centre of mass [N m] along the run, and the wheel's angular momentum I_w ω_w
+    [N m s] against its limit ±I_w ω_max (the spans at the limit shaded: there the wheel can
+    no longer take the torque)."""
+    from matplotlib.figure import Figure  # only when drawing: every run imports this module
+
+    fig = fig or Figure(figsize=(8, 6.5), layout="constrained")
+    ax_f, ax_t, ax_h = fig.subplots(3, 1, sharex=True)
+    t = load.t
+    ax_f.plot(t, load.force[:, 0], color="C0", lw=0.9, label="F_x")
+    ax_f.plot(t, load.force[:, 1], color="C1", lw=0.9, label="F_y")
+    ax_f.plot(t, np.hypot(load.force[:, 0], load.force[:, 1]), color="k", lw=0.8, alpha=0.6,
+              label="|F|")
+    ax_f.set_ylabel("floor force [N]")
+    ax_f.set_title("the floor's push on the platform, and the wheel's momentum")
+    ax_f.legend(loc="upper right", fontsize=8, ncol=3)
+    ax_t.plot(t, load.torque, color="C2", lw=0.9)
+    ax_t.set_ylabel("floor torque [N m]")
+    lim = load.momentum_limit
+    ax_h.plot(t, load.momentum, color="C0", lw=1.1, label="I_w ω_w")
+    for v in (-lim, lim):
+        ax_h.axhline(v, color="r", ls=":", lw=1.0)
+    at_limit = np.abs(np.nan_to_num(load.momentum)) >= 0.999 * lim
+    if at_limit.any():
+        ax_h.fill_between(t, -lim, lim, where=at_limit, color="r", alpha=0.12, lw=0,
+                          label="at the limit")
+    ax_h.set_ylim(-1.15 * lim, 1.15 * lim)
+    ax_h.set_ylabel("wheel momentum [N m s]")
+    ax_h.set_xlabel("t [s]")
+    ax_h.legend(loc="upper right", fontsize=8)
+    for ax in (ax_f, ax_t, ax_h):
+        ax.grid(True, alpha=0.3)
+    return fig
+
+
+MAX_POINTS = 2048
+"""Samples a figure draws at most (:func:`decimated`)."""
+
+
+def decimation(n: int, max_points: int = MAX_POINTS) -> int:
+    """The k of :func:`decimated` for ``n`` samples: every k-th is drawn."""
+    return max(1, -(-n // max_points))
+
+
+def decimated(result: SimResult, max_points: int = MAX_POINTS) -> SimResult:
     """At most ``max_points`` samples: every k-th, each standing for the k from it — its
     states and wheel torque those of the sample, its valves the fraction of the k they were
     open (a firing anywhere in the k shows). A figure 880 pixels wide cannot show more, and
     matplotlib's memory grows with the points."""
     n = len(result.t)
-    k = -(-n // max_points)
+    k = decimation(n, max_points)
     if k <= 1:
         return result
     sel = slice(None, None, k)
@@ -201,19 +249,51 @@ def decimated(result: SimResult, max_points: int = 2048) -> SimResult:
                      result.y[sel], u, result.meta)
 
 
-RUN_FIGURES = ("ground_track", "coordinates", "velocities", "wheel", "errors", "thrusters")
-"""The figures of a run (:func:`save_figures`), in order."""
+RUN_FIGURES = ("ground_track", "coordinates", "velocities", "wheel", "errors", "thrusters",
+               "floor_wheel")
+"""The figures of a run (:func:`save_figures`), in order (``floor_wheel`` when the run's
+:class:`~flatfloor.analysis.effort.FloorLoad` is known)."""
+
+
+def figure_names(load: FloorLoad | None, names: Sequence[str] = RUN_FIGURES) -> list[str]:
+    """The figures of ``names`` that can be drawn (``floor_wheel`` needs ``load``)."""
+    return [n for n in names if load is not None or n != "floor_wheel"]
+
+
+PLOT_LIMIT = 1e9
+"""Values beyond ±this (a state that diverged, e.g. a platform flung off the floor) are left
+out of the figures: a plot's axis cannot span them."""
+
+
+def plottable(result: SimResult) -> SimResult:
+    """``result`` with the state, reference, estimate and measurement values that are not
+    finite or beyond :data:`PLOT_LIMIT` set to NaN (gaps in the lines)."""
+
+    def clean(a: NDArray[np.float64]) -> NDArray[np.float64]:
+        a = np.asarray(a, dtype=float)
+        bad = ~np.isfinite(a) | (np.abs(np.nan_to_num(a)) > PLOT_LIMIT)
+        if not bad.any():
+            return a
+        a = a.copy()
+        a[bad] = np.nan
+        return a
+
+    return dataclasses.replace(result, x=clean(result.x), x_ref=clean(result.x_ref),
+                               x_est=clean(result.x_est), y=clean(result.y))
 
 
 def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = None,
-                 names: Sequence[str] = RUN_FIGURES) -> list[Path]:
+                 names: Sequence[str] = RUN_FIGURES, load: FloorLoad | None = None
+                 ) -> list[Path]:
     """Write the run's figures (those of ``names``, of :data:`RUN_FIGURES`) as PNG into
-    ``out_dir`` (created); return their paths."""
+    ``out_dir`` (created); return their paths. ``load``: the floor's wrench and the wheel's
+    momentum at the samples of ``result``, for ``floor_wheel`` (left out without it)."""
     import matplotlib  # only when drawing: every run imports this module
 
     matplotlib.use("Agg")
     out_dir.mkdir(parents=True, exist_ok=True)
-    lines = decimated(result)
+    lines = decimated(plottable(result))
+    stride = decimation(len(result.t))
     plots: dict[str, Callable[[], Figure]] = {
         "ground_track": lambda: plot_ground_track(lines).figure,
         "coordinates": lambda: plot_coordinates(lines),
@@ -221,12 +301,13 @@ def save_figures(result: SimResult, out_dir: Path, speed_limit: float | None = N
         "wheel": lambda: plot_wheel(lines, speed_limit=speed_limit),
         "errors": lambda: plot_errors(lines),
         "thrusters": lambda: plot_thrusters(lines).figure,
+        "floor_wheel": lambda: plot_floor_wheel(load.every(stride)),  # type: ignore[union-attr]
     }
     unknown = set(names) - set(plots)
     if unknown:
         raise ValueError(f"no figure named {sorted(unknown)[0]!r}")
     paths = []
-    for name in names:  # one at a time: a figure is freed once it is saved
+    for name in figure_names(load, names):  # one at a time: a figure is freed once it is saved
         fig = plots[name]()
         path = out_dir / f"{name}.png"
         atomic_write_with(path, lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flatfloor.analysis.effort import EffortModel, ImpulseBound, impulse_ratio
 from flatfloor.analysis.result import SimResult
 from flatfloor.model.se2 import wrap
 
@@ -21,18 +22,23 @@ METRIC_KEYS = (
     "e_x_m",
     "e_y_m",
     "e_xy_m",
+    "e_xy_paper_m",
     "e_theta_deg",
     "max_e_xy_m",
     "firings_per_s",
     "valve_open_s",
     "impulse_Ns",
+    "impulse_lower_bound_Ns",
+    "impulse_ratio",
     "wheel_saturated_s",
+    "gas_used_kg",
+    "endurance_s",
     "duration_s",
     "wall_time_s",
     "plan_time_s",
 )
 
-ERROR_KEYS = ("e_x_m", "e_y_m", "e_xy_m", "e_theta_deg", "max_e_xy_m")
+ERROR_KEYS = ("e_x_m", "e_y_m", "e_xy_m", "e_xy_paper_m", "e_theta_deg", "max_e_xy_m")
 
 CHUNK_ROWS = 4096
 """Samples per partial sum (counted from the first sample of the run)."""
@@ -40,6 +46,16 @@ CHUNK_ROWS = 4096
 
 def _none_if_nan(v: float) -> float | None:
     return None if not math.isfinite(v) else float(v)
+
+
+def endurance(gas_used_kg: float | None, gas_usable_kg: float | None,
+              duration_s: float) -> float | None:
+    """How long a filled tank lasts at the run's mean consumption [s]:
+    ``gas_usable_kg · duration_s / gas_used_kg``; None when no gas was used or the tank is
+    not known."""
+    if not gas_used_kg or not gas_usable_kg or not duration_s > 0:
+        return None
+    return _none_if_nan(gas_usable_kg * duration_s / gas_used_kg)
 
 
 class MetricsAccumulator:
@@ -50,10 +66,14 @@ class MetricsAccumulator:
     ----------
     t_end : errors count the samples with t ≤ ``t_end`` [s] (the planned duration) that
         have a reference; None: every sample with a reference
+    bound : the model of the least thrust (:class:`~flatfloor.analysis.effort.EffortModel`)
+        that gives ``impulse_lower_bound_Ns`` over every sample; None: that metric and
+        ``impulse_ratio`` are null (free motion, or a log without a plan)
     """
 
-    def __init__(self, t_end: float | None = None) -> None:
+    def __init__(self, t_end: float | None = None, bound: EffortModel | None = None) -> None:
         self.t_end = t_end
+        self.bound = ImpulseBound(bound, CHUNK_ROWS) if bound is not None else None
         self._pending: list[NDArray[np.float64]] = []  # per-sample |e_x|, |e_y|, e_xy, |e_θ|
         self._n_pending = 0
         self._sums = np.zeros(4)
@@ -77,6 +97,8 @@ class MetricsAccumulator:
         self._rises += int(np.count_nonzero(on[0] & ~prev))
         self._rises += int(np.count_nonzero(on[1:] & ~on[:-1]))
         self._prev_on = on[-1].copy()
+        if self.bound is not None:
+            self.bound.add(block.t, block.x, block.x_ref)
 
         sel = np.all(np.isfinite(block.x_ref[:, :3]), axis=1)
         if self.t_end is not None:
@@ -108,7 +130,8 @@ class MetricsAccumulator:
         return self._rises
 
     def errors(self) -> dict[str, float | None]:
-        """The mean absolute errors e_x, e_y, e_xy [m], e_θ [°] and the largest e_xy [m]."""
+        """The mean absolute errors e_x, e_y, e_xy [m], the paper's e_|x,y| = √(e_x² + e_y²)
+        [m], e_θ [°] and the largest e_xy [m]."""
         if self._count == 0:
             return {k: None for k in ERROR_KEYS}
         sums = self._sums.copy()
@@ -119,6 +142,7 @@ class MetricsAccumulator:
             "e_x_m": _none_if_nan(float(mean[0])),
             "e_y_m": _none_if_nan(float(mean[1])),
             "e_xy_m": _none_if_nan(float(mean[2])),
+            "e_xy_paper_m": _none_if_nan(math.hypot(float(mean[0]), float(mean[1]))),
             "e_theta_deg": _none_if_nan(float(np.degrees(mean[3]))),
             "max_e_xy_m": None if self._any_nan else _none_if_nan(self._max_exy),
         }
@@ -132,14 +156,23 @@ class MetricsAccumulator:
         wheel_saturated_s: float,
         wall_time_s: float,
         plan_time_s: float,
+        gas_used_kg: float | None = None,
+        gas_usable_kg: float | None = None,
     ) -> dict[str, Any]:
-        """The metrics of ``metrics.json`` (keys :data:`METRIC_KEYS`)."""
+        """The metrics of ``metrics.json`` (keys :data:`METRIC_KEYS`); ``gas_used_kg``: the
+        gas the thrusters drew [kg], ``gas_usable_kg``: what a filled tank delivers [kg] (None
+        or 0: not known, and ``endurance_s`` is null)."""
         out: dict[str, Any] = dict(self.errors())
+        lower = _none_if_nan(self.bound.value()) if self.bound is not None else None
         out.update(
             firings_per_s=self.firings / duration_s if duration_s > 0 else 0.0,
             valve_open_s=float(valve_open_s),
             impulse_Ns=float(impulse_Ns),
+            impulse_lower_bound_Ns=lower,
+            impulse_ratio=impulse_ratio(impulse_Ns, lower),
             wheel_saturated_s=float(wheel_saturated_s),
+            gas_used_kg=None if gas_used_kg is None else float(gas_used_kg),
+            endurance_s=endurance(gas_used_kg, gas_usable_kg, duration_s),
             duration_s=float(duration_s),
             wall_time_s=float(wall_time_s),
             plan_time_s=float(plan_time_s),
@@ -156,11 +189,16 @@ def compute_metrics(
     wheel_saturated_s: float,
     wall_time_s: float,
     plan_time_s: float,
+    bound: EffortModel | None = None,
+    gas_used_kg: float | None = None,
+    gas_usable_kg: float | None = None,
 ) -> dict[str, Any]:
     """The metrics of ``metrics.json`` (keys :data:`METRIC_KEYS`) of a whole recorded run:
-    the same numbers as a :class:`MetricsAccumulator` fed the run block by block."""
-    acc = MetricsAccumulator(duration_s)
+    the same numbers as a :class:`MetricsAccumulator` fed the run block by block
+    (``bound``: as it takes it)."""
+    acc = MetricsAccumulator(duration_s, bound)
     acc.add(result)
     return acc.metrics(duration_s=duration_s, valve_open_s=valve_open_s,
                        impulse_Ns=impulse_Ns, wheel_saturated_s=wheel_saturated_s,
-                       wall_time_s=wall_time_s, plan_time_s=plan_time_s)
+                       wall_time_s=wall_time_s, plan_time_s=plan_time_s,
+                       gas_used_kg=gas_used_kg, gas_usable_kg=gas_usable_kg)

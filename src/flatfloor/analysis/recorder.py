@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flatfloor.analysis.effort import EffortModel
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.result import ResultKeeper, SimResult
 from flatfloor.messages.registry import spec_of
@@ -83,6 +84,8 @@ class RunStream:
     reference : fills the reference of samples that have none (``coast``: the motion a
         flat floor would give)
     consumers : called with every block after the above (e.g. the log's reference)
+    bound : the least-thrust model of ``impulse_lower_bound_Ns`` (see
+        :class:`~flatfloor.analysis.metrics.MetricsAccumulator`); None: no bound
     """
 
     def __init__(
@@ -93,8 +96,9 @@ class RunStream:
         timeseries: Callable[[int], Any] | None = None,
         reference: ReferenceFn | None = None,
         consumers: Sequence[Callable[[SimResult], Any]] = (),
+        bound: EffortModel | None = None,
     ) -> None:
-        self.metrics = MetricsAccumulator(t_end)
+        self.metrics = MetricsAccumulator(t_end, bound)
         self.keeper = ResultKeeper(keep)
         self.timeseries = timeseries
         self.reference = reference

@@ -12,7 +12,7 @@ _FLOORS: dict[tuple[Any, ...], FloorMap] = {}
 
 def floor_for(cfg: FloorConfig) -> FloorMap:
     """The floor map of ``cfg``, loaded once per process."""
-    key = (cfg.map, cfg.size, cfg.height_range)
+    key = (cfg.map, cfg.size, cfg.height_range, cfg.roughness, tuple(cfg.joints))
     floor = _FLOORS.get(key)
     if floor is None:
         floor = _FLOORS[key] = load_floor(cfg)

@@ -63,6 +63,25 @@ def _oserror(option: str, path: Path, e: OSError) -> FlatfloorError:
     return FlatfloorError(f"{option} {path}: cannot write there ({e.strerror or e})")
 
 
+_HELD_LOCKS: set[int] = set()
+"""The descriptors of the folder locks this process holds."""
+
+
+def _drop_locks_in_child() -> None:
+    # a forked child (the figure worker) must not keep a folder locked after its parent is
+    # gone: flock belongs to the open file, which the child shares until it closes its copy
+    for fd in list(_HELD_LOCKS):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD_LOCKS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_drop_locks_in_child)
+
+
 class OutputFolder:
     """The output folder ``path`` of one command, built whole (see the module's docstring).
 
@@ -203,11 +222,13 @@ class OutputFolder:
                 fh.write(str(os.getpid()))
                 fh.flush()
                 self._lock = fh
+                _HELD_LOCKS.add(fh.fileno())
                 return
             fh.close()
 
     def _release(self) -> None:
         if self._lock is not None:
+            _HELD_LOCKS.discard(self._lock.fileno())
             self._lock_path.unlink(missing_ok=True)
             self._lock.close()
             self._lock = None

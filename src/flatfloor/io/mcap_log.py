@@ -398,7 +398,8 @@ class TopicLogger:
     def _log_stats(self, msg: Message | None) -> None:
         if not isinstance(msg, PlantStats):
             return
-        values = (msg.impulse_Ns, msg.valve_open_s, msg.wheel_saturated_s)
+        values = (msg.impulse_Ns, msg.valve_open_s, msg.wheel_saturated_s, msg.gas_used_kg,
+                  msg.gas_usable_kg)
         if values == self._last_stats:
             return
         self._last_stats = values
@@ -476,7 +477,15 @@ class LogData:
     def config(self) -> dict[str, Any] | None:
         """The configuration of the run (None for a log without one)."""
         text = self.metadata.get("config", {}).get("json")
-        return json.loads(text) if text else None
+        if not text:
+            return None
+        try:
+            config = json.loads(text)
+        except ValueError:
+            raise LogError(f"{self.path}: its metadata 'config' is not JSON") from None
+        if not isinstance(config, dict):
+            raise LogError(f"{self.path}: its metadata 'config' is not a mapping of sections")
+        return config
 
 
 def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:

@@ -31,13 +31,14 @@ import yaml
 from numpy.typing import NDArray
 from PIL import Image
 
+from flatfloor.analysis.effort import EffortModel, FloorLoad
 from flatfloor.analysis.figures import plot_thrusters, save_figures
 from flatfloor.analysis.metrics import METRIC_KEYS, compute_metrics
 from flatfloor.analysis.result import SimResult
 from flatfloor.atomic import atomic_write, atomic_write_with
 from flatfloor.config import Config, build_config
 from flatfloor.errors import FlatfloorError
-from flatfloor.io.mcap_log import LogData, TopicData, read_log
+from flatfloor.io.mcap_log import LogData, LogError, TopicData, read_log
 from flatfloor.io.outputs import write_json
 from flatfloor.messages.topics import (
     CMD_THRUSTERS,
@@ -61,6 +62,7 @@ from flatfloor.messages.types import (
     WheelEncoder,
 )
 from flatfloor.model.se2 import wrap
+from flatfloor.sim.actuators import GasSupply
 from flatfloor.sim.floor import load_floor
 
 if TYPE_CHECKING:
@@ -71,29 +73,35 @@ FIGURE_NAMES = ("ground_track", "coordinates", "velocities", "wheel", "thrusters
 PAPER_TABLE2: tuple[dict[str, Any], ...] = (
     {"label": "Simulated circle, flat floor", "group": "simulated circle", "short": "flat floor",
      "scenario": "circle", "floor": "flat",
-     "e_x_m": 0.0238, "e_y_m": 0.0224, "e_xy_m": 0.0327, "e_theta_deg": 4.52},
+     "e_x_m": 0.0238, "e_y_m": 0.0224, "e_xy_paper_m": 0.0327, "e_theta_deg": 4.52},
     {"label": "Simulated circle, with the floor map", "group": "simulated circle",
      "short": "with floor map", "scenario": "circle", "floor": "map",
-     "e_x_m": 0.0566, "e_y_m": 0.0506, "e_xy_m": 0.0759, "e_theta_deg": 4.36},
+     "e_x_m": 0.0566, "e_y_m": 0.0506, "e_xy_paper_m": 0.0759, "e_theta_deg": 4.36},
     {"label": "Hardware, straight line", "group": "hardware", "short": "straight line",
      "scenario": "line", "floor": "hardware",
-     "e_x_m": 0.256, "e_y_m": 0.200, "e_xy_m": 0.325, "e_theta_deg": 23.8},
+     "e_x_m": 0.256, "e_y_m": 0.200, "e_xy_paper_m": 0.325, "e_theta_deg": 23.8},
     {"label": "Hardware, semicircle", "group": "hardware", "short": "semicircle",
      "scenario": "semicircle", "floor": "hardware",
-     "e_x_m": 0.317, "e_y_m": 0.311, "e_xy_m": 0.444, "e_theta_deg": 51.2},
+     "e_x_m": 0.317, "e_y_m": 0.311, "e_xy_paper_m": 0.444, "e_theta_deg": 51.2},
 )
-"""The paper's Table 2 (Bredenbeck et al.): mean tracking errors."""
+"""The paper's Table 2 (Bredenbeck et al.): mean tracking errors. Its e_|x,y| is
+√(e_x² + e_y²) of the per-axis mean errors (all four columns agree to three digits), so it is
+``e_xy_paper_m`` here; the paper gives no mean of ‖e‖ (``e_xy_m``)."""
 
 _ROWS: tuple[tuple[str, str, float, str], ...] = (
     # key, label, scale, format
     ("e_x_m", "e<sub>x</sub> [cm]", 100.0, "{:.2f}"),
     ("e_y_m", "e<sub>y</sub> [cm]", 100.0, "{:.2f}"),
-    ("e_xy_m", "e<sub>xy</sub> [cm]", 100.0, "{:.2f}"),
+    ("e_xy_paper_m", "e<sub>|x,y|</sub> = √(e<sub>x</sub>² + e<sub>y</sub>²) [cm]", 100.0,
+     "{:.2f}"),
+    ("e_xy_m", "e<sub>xy</sub> = mean ‖e‖ [cm]", 100.0, "{:.2f}"),
     ("e_theta_deg", "e<sub>θ</sub> [°]", 1.0, "{:.2f}"),
     ("max_e_xy_m", "max e<sub>xy</sub> [cm]", 100.0, "{:.2f}"),
     ("firings_per_s", "firings [1/s]", 1.0, "{:.2f}"),
     ("valve_open_s", "valve-open time [s]", 1.0, "{:.1f}"),
     ("impulse_Ns", "impulse [N s]", 1.0, "{:.1f}"),
+    ("impulse_lower_bound_Ns", "least impulse for the plan [N s]", 1.0, "{:.1f}"),
+    ("impulse_ratio", "impulse / least impulse", 1.0, "{:.2f}"),
     ("wheel_saturated_s", "wheel saturated [s]", 1.0, "{:.1f}"),
     ("duration_s", "duration [s]", 1.0, "{:.1f}"),
     ("wall_time_s", "wall time [s]", 1.0, "{:.2f}"),
@@ -140,6 +148,9 @@ class ReportRun:
     floor: Any = None
     """The run's :class:`~flatfloor.sim.floor.FloorMap` if loaded (else loaded from the
     config for the replay's background)."""
+    load: FloorLoad | None = None
+    """The floor's wrench and the wheel's momentum along the run (the "Floor and wheel"
+    section and figure), None if unknown."""
 
     @property
     def scenario(self) -> str:
@@ -161,9 +172,11 @@ def _config_model(config: dict[str, Any] | None) -> Any:
     every type) still gives its own platform."""
     if config is None:
         return Config()
-    raw = {k: v for k, v in config.items() if k in ("platform", "floor")}
-    platform = dict(config.get("platform") or {})
-    plant = {k: v for k, v in (config.get("plant") or {}).items() if platform.get(k) != v}
+    raw = {k: v for k, v in config.items() if k in ("platform", "floor") and isinstance(v, dict)}
+    platform = raw.get("platform") or {}
+    plant_raw = config.get("plant")
+    plant_raw = plant_raw if isinstance(plant_raw, dict) else {}
+    plant = {k: v for k, v in plant_raw.items() if platform.get(k) != v}
     raw["plant"] = plant
     try:
         return build_config(raw, "logged config")
@@ -277,7 +290,8 @@ def result_from_log(log: LogData) -> tuple[SimResult, dict[str, Any]]:
     if stats_td is not None and stats_td.messages:
         s = stats_td.messages[-1]
         stats = {"impulse_Ns": s.impulse_Ns, "valve_open_s": s.valve_open_s,  # type: ignore[attr-defined]
-                 "wheel_saturated_s": s.wheel_saturated_s}  # type: ignore[attr-defined]
+                 "wheel_saturated_s": s.wheel_saturated_s,  # type: ignore[attr-defined]
+                 "gas_used_kg": s.gas_used_kg, "gas_usable_kg": s.gas_usable_kg}  # type: ignore[attr-defined]
     traj_end = None
     if traj is not None and traj.messages:
         tr = traj.messages[-1]
@@ -287,9 +301,15 @@ def result_from_log(log: LogData) -> tuple[SimResult, dict[str, Any]]:
 
 
 def _n_thrusters(td: TopicData | None) -> int:
+    """The valves per thruster command (8 without any); a ReportError if the commands do
+    not all have the same number."""
     if td is None or not td.messages:
         return 8
-    return len(td.messages[0].on)  # type: ignore[attr-defined]
+    sizes = {len(m.on) for m in td.messages}  # type: ignore[attr-defined]
+    if len(sizes) > 1:
+        raise ReportError(f"{td.topic}: the commands hold {min(sizes)} to {max(sizes)} valves; "
+                          "every command must hold one per thruster")
+    return sizes.pop()
 
 
 def _float_or_none(v: str | None) -> float | None:
@@ -302,10 +322,12 @@ def _float_or_none(v: str | None) -> float | None:
 
 
 def metrics_from_log(log: LogData, result: SimResult, extra: dict[str, Any],
-                     geometry: Geometry) -> dict[str, Any]:
-    """``metrics.json`` of a log: tracking errors from the rebuilt run; impulse, valve time
-    and wheel saturation from ``/plant/stats`` (else from the commands and the encoder);
-    duration and timings from the ``flatfloor.run`` metadata (else the plan's end and None)."""
+                     geometry: Geometry, bound: EffortModel | None = None) -> dict[str, Any]:
+    """``metrics.json`` of a log: tracking errors from the rebuilt run; impulse, valve time,
+    wheel saturation and gas from ``/plant/stats`` (else from the commands and the encoder,
+    and the gas as the impulse over the config's ``plant.gas.isp``);
+    duration and timings from the ``flatfloor.run`` metadata (else the plan's end and None);
+    the impulse's lower bound from ``bound`` (:func:`effort_of_log`; None: null)."""
     run = log.metadata.get("flatfloor.run", {})
     duration = _float_or_none(run.get("duration_s"))
     t_last = float(result.t[-1])
@@ -326,10 +348,14 @@ def metrics_from_log(log: LogData, result: SimResult, extra: dict[str, Any],
             "impulse_Ns": float(np.sum((on * forces).sum(axis=1) * dt)),
             "wheel_saturated_s": float(np.sum(sat * dt)),
         }
+    if not stats.get("gas_usable_kg"):  # no gas in the log: the ideal supply of its config
+        gas = GasSupply.from_config(_config_model(log.config()).plant.gas)
+        stats = {**stats, "gas_used_kg": gas.mass_of_impulse(stats["impulse_Ns"]),
+                 "gas_usable_kg": gas.usable_kg}
     wall = _float_or_none(run.get("wall_time_s"))
     plan = _float_or_none(run.get("plan_time_s"))
     m = compute_metrics(result, duration_s=duration, wall_time_s=wall or 0.0,
-                        plan_time_s=plan or 0.0, **stats)
+                        plan_time_s=plan or 0.0, bound=bound, **stats)
     m["wall_time_s"] = wall
     m["plan_time_s"] = plan
     return {k: m[k] for k in METRIC_KEYS}
@@ -340,21 +366,71 @@ def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
     log = read_log(path)
     result, extra = result_from_log(log)
     config = log.config()
+    dropped = []
+    if config is not None:  # sections that are not mappings are not read (and said so)
+        dropped = [k for k, v in config.items() if not isinstance(v, dict) and k != "seed"]
+        config = {k: v for k, v in config.items() if k not in dropped}
     geometry = geometry_of(config)
-    metrics = metrics_from_log(log, result, extra, geometry)
+    n_valves = result.u.shape[1] - 1
+    if log.first_of(ThrusterCommand, preferred=CMD_THRUSTERS) is not None and \
+            n_valves != len(geometry.positions):
+        raise ReportError(f"{path}: its thruster commands hold {n_valves} valves, but its "
+                          f"platform has {len(geometry.positions)} thrusters")
+    effort = effort_of_log(config)
+    bound = effort if "trajectory_knots" in result.meta else None  # free motion: no plan
+    metrics = metrics_from_log(log, result, extra, geometry, bound)
     info = dict(log.metadata.get("flatfloor", {}))
     info.setdefault("scenario", log.metadata.get("flatfloor.run", {}).get("scenario", ""))
     info["source"] = str(path)
     info["truth"] = extra["truth_from"]
+    notes = []
     if not log.complete:
-        info["note"] = "the log ends without its summary: the run that wrote it did not finish"
+        notes.append("the log ends without its summary: the run that wrote it did not finish")
+    status = log.metadata.get("flatfloor.run", {}).get("status", "")
+    if status and status != "complete":
+        notes.append(f"the run was {status}" if status.startswith(("interrupted", "terminated"))
+                     else f"the run {status}")
+    if dropped:
+        notes.append(f"the logged config's {', '.join(dropped)} not read (not mappings)")
+    if notes:
+        info["note"] = "; ".join(notes)
     events = log.metadata.get("flatfloor.events", {}).get("json")
     if events:
-        result.meta["events"] = json.loads(events)
+        result.meta["events"] = logged_events(events, path)
     topics = {t: (td.type_name, len(td.messages)) for t, td in sorted(log.topics.items())}
     topics.update({t: (ty, 0) for t, ty in log.other_topics.items()})
     return ReportRun(label or Path(path).parent.name or Path(path).stem, result, metrics,
-                     config, info, geometry, topics=topics)
+                     config, info, geometry, topics=topics,
+                     floor=effort.floor if effort is not None else None,
+                     load=FloorLoad.of_run(effort, result.t, result.x) if effort else None)
+
+
+def logged_events(text: str, path: str | Path) -> list[dict[str, Any]]:
+    """The events of a log's ``flatfloor.events`` metadata: a JSON list of entries with a
+    time ``t`` [s], a ``source`` and an ``event``; a one-line LogError otherwise."""
+    try:
+        events = json.loads(text)
+    except ValueError:
+        raise LogError(f"{path}: its metadata 'flatfloor.events' is not JSON") from None
+    ok = isinstance(events, list) and all(
+        isinstance(e, dict) and isinstance(e.get("t"), int | float)
+        and not isinstance(e.get("t"), bool) and math.isfinite(e["t"])
+        and isinstance(e.get("source"), str) and isinstance(e.get("event"), str)
+        for e in events)
+    if not ok:
+        raise LogError(f"{path}: its metadata 'flatfloor.events' is not a list of events "
+                       "{t, source, event}")
+    return events
+
+
+def effort_of_log(config: dict[str, Any] | None) -> EffortModel | None:
+    """The least-thrust model of a logged run: its plant and floor, from the logged
+    configuration (the defaults without one); None when the floor cannot be loaded. A log
+    with a planned trajectory gets its ``impulse_lower_bound_Ns`` from it."""
+    try:
+        return EffortModel.from_config(_config_model(config))
+    except (FlatfloorError, OSError):
+        return None
 
 
 # ----------------------------------------------------------------------------- figures
@@ -468,7 +544,7 @@ def floor_image(config: dict[str, Any] | None, px_per_m: float = 20.0, upsample:
     the image upsampled ``upsample`` times (bicubic). ``floor``: the
     :class:`~flatfloor.sim.floor.FloorMap` if it is loaded already."""
     cfg = _config_model(config)
-    if cfg.floor.map == "flat":
+    if cfg.floor.map == "flat" and not cfg.floor.featured:
         return None
     if floor is None:
         try:
@@ -638,6 +714,80 @@ def events_html(events: Sequence[Mapping[str, Any]] | None) -> str:
             f"<th>source</th><th>event</th></tr>{rows}</table>")
 
 
+def floor_wheel_stats(load: FloorLoad) -> dict[str, float | None]:
+    """What the "Floor and wheel" section tabulates of a run's :class:`FloorLoad`: the
+    floor force's RMS and largest magnitude [N], its torque's [N m], the wheel's momentum
+    limit [N m s], the time at that limit [s] (samples at 99.9 % of it or more, times the
+    sample period) and when it was first reached [s] (None: never)."""
+    f = np.hypot(load.force[:, 0], load.force[:, 1])
+    ok = np.isfinite(f) & np.isfinite(load.torque)
+    t = load.t
+    at = np.abs(np.nan_to_num(load.momentum)) >= 0.999 * load.momentum_limit
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+
+    def stat(a: NDArray[np.float64], fn: Callable[[Any], Any]) -> float | None:
+        return float(fn(a[ok])) if ok.any() else None
+
+    return {
+        "force_rms_N": stat(f, lambda a: np.sqrt(np.mean(a * a))),
+        "force_max_N": stat(f, np.max),
+        "torque_rms_Nm": stat(load.torque, lambda a: np.sqrt(np.mean(a * a))),
+        "torque_max_Nm": stat(np.abs(load.torque), np.max),
+        "momentum_limit_Nms": float(load.momentum_limit),
+        "at_limit_s": float(np.count_nonzero(at) * dt),
+        "first_at_limit_s": float(t[np.argmax(at)]) if at.any() else None,
+    }
+
+
+_FLOOR_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("force_rms_N", "floor force, RMS [N]", "{:.2f}"),
+    ("force_max_N", "floor force, largest [N]", "{:.2f}"),
+    ("torque_rms_Nm", "floor torque, RMS [N m]", "{:.3f}"),
+    ("torque_max_Nm", "floor torque, largest [N m]", "{:.3f}"),
+    ("momentum_limit_Nms", "wheel momentum limit I<sub>w</sub>ω<sub>max</sub> [N m s]",
+     "{:.2f}"),
+    ("at_limit_s", "wheel at its limit [s]", "{:.1f}"),
+    ("first_at_limit_s", "wheel first at its limit [s]", "{:.1f}"),
+)
+
+
+def floor_wheel_html(runs: Sequence[ReportRun]) -> str:
+    """The "Floor and wheel" section: what the floor did to each run (its force and torque)
+    against what the wheel could hold (its momentum limit), with the least impulse the plan
+    needed on this floor (``impulse_lower_bound_Ns``) and the delivered impulse over it; for
+    one run also the ``floor_wheel`` figure. Empty when no run's load is known."""
+    known = [(i, r) for i, r in enumerate(runs) if r.load is not None]
+    if not known:
+        return ""
+    head = "".join(f'<th class="run run{i}">{html.escape(r.label)}</th>' for i, r in known)
+    stats = [floor_wheel_stats(r.load) for _, r in known]  # type: ignore[arg-type]
+    body = []
+    for key, label, fmt in _FLOOR_ROWS:
+        cells = "".join(f'<td class="run run{i}">{_fmt(st[key], 1.0, fmt)}</td>'
+                        for (i, _), st in zip(known, stats, strict=True))
+        body.append(f"<tr><th>{label}</th>{cells}</tr>")
+    for key, label, fmt in (("impulse_lower_bound_Ns", "least impulse for the plan [N s]",
+                             "{:.1f}"),
+                            ("impulse_ratio", "impulse / least impulse", "{:.2f}")):
+        cells = "".join(f'<td class="run run{i}">{_fmt(r.metrics.get(key), 1.0, fmt)}</td>'
+                        for i, r in known)
+        body.append(f"<tr><th>{label}</th>{cells}</tr>")
+    table = (f'<div class="tablewrap"><table class="metrics"><thead><tr><th></th>{head}'
+             f"</tr></thead><tbody>{''.join(body)}</tbody></table></div>")
+    figure = ""
+    path = runs[0].figures.get("floor_wheel") if len(runs) == 1 else None
+    if path is not None and path.is_file():
+        figure = (f'<figure><img alt="floor and wheel" src="{_png_uri(path)}">'
+                  "<figcaption>floor force and torque, wheel momentum</figcaption></figure>")
+    return ('<section><h2 class="section">Floor and wheel</h2><div class="card">'
+            f'<div class="figures">{figure}</div>{table}<p class="note">The floor\'s push '
+            "and torque at the truth's pose (each pad down its local slope), and the wheel's "
+            "angular momentum against the most it can hold: a torque the wheel can no longer "
+            "take falls to the thrusters. The least impulse is the thrust the plan's "
+            "accelerations needed against this floor, with the wheel taking every torque."
+            "</p></div></section>")
+
+
 def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
     """``report.html`` for one run, or several overlaid (figures must exist)."""
     first = runs[0]
@@ -654,7 +804,8 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
     figures = []
     for run in runs[:1] if len(runs) == 1 else []:
         for name, path in run.figures.items():
-            figures.append((name.replace("_", " "), path))
+            if name != "floor_wheel":  # in its own section
+                figures.append((name.replace("_", " "), path))
     if len(runs) > 1:
         for name, path in first.figures.items():
             figures.append((name.replace("compare_", "").replace("_", " "), path))
@@ -691,6 +842,7 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
         "__METRICS__": metrics_table_html(runs),
         "__FIGURES__": fig_html,
         "__INFO__": "".join(info_rows),
+        "__FLOORWHEEL__": floor_wheel_html(runs),
         "__MAPLEGEND__": legend,
         "__CSS__": _template("report.css"),
         "__JS__": _template("report.js").replace("</", "<\\/"),
@@ -715,7 +867,8 @@ def write_report(runs: Sequence[ReportRun], out_dir: str | Path) -> dict[str, Pa
     if len(runs) == 1:
         run = runs[0]
         if not run.figures:
-            paths = save_figures(run.result, fig_dir, run.geometry.wheel_speed_limit)
+            paths = save_figures(run.result, fig_dir, run.geometry.wheel_speed_limit,
+                                 load=run.load)
             run.figures = {p.stem: p for p in paths}
     else:
         runs[0].figures = comparison_figures(runs, fig_dir)

@@ -124,7 +124,7 @@ _PLATFORM_STATE = (_Layout().header(_W).string(_B).prim("d", 7).zeros("d", 36).p
 """The truth's covariances are zero: pad bytes of its struct."""
 _MOCAP = _Layout().header(_W).prim("d", 7).header(_W).prim("d", 6).build()
 _WHEEL_COMMAND = _Layout().header(_B).prim("d").build()
-_PLANT_STATS = _Layout().header(b"").prim("d", 3).build()
+_PLANT_STATS = _Layout().header(b"").prim("d", 5).build()
 _JOINT_STATE = (  # name [reaction_wheel], position [], velocity [speed], effort []
     _Layout().header(_B).prim("I").string(_J).prim("I").prim("I").prim("d").prim("I").build()
 )
@@ -271,7 +271,8 @@ def _enc_reference(m: ReferenceState) -> bytes:
 def _enc_stats(m: PlantStats) -> bytes:
     sec, nsec = divmod(int(m.stamp_ns), _NS)
     return _PLANT_STATS.pack(_ENCAPSULATION, sec, nsec, 1, b"", float(m.impulse_Ns),
-                             float(m.valve_open_s), float(m.wheel_saturated_s))
+                             float(m.valve_open_s), float(m.wheel_saturated_s),
+                             float(m.gas_used_kg), float(m.gas_usable_kg))
 
 
 _TRAJECTORY_HEAD = _Layout().header(_W).prim("I").build()

@@ -248,7 +248,8 @@ def _trajectory_fields(m: PlannedTrajectory) -> dict[str, Any]:
 def _stats_fields(m: PlantStats) -> dict[str, Any]:
     return {"header": _header(m.stamp_ns, ""), "impulse": float(m.impulse_Ns),
             "valve_open": float(m.valve_open_s),
-            "wheel_saturated": float(m.wheel_saturated_s)}
+            "wheel_saturated": float(m.wheel_saturated_s),
+            "gas_used": float(m.gas_used_kg), "gas_usable": float(m.gas_usable_kg)}
 
 
 _TO_ROS: dict[type[Message], Callable[[Any], dict[str, Any]]] = {
@@ -464,7 +465,8 @@ def _trajectory_from(r: Any) -> PlannedTrajectory:
 
 
 def _stats_from(r: Any) -> PlantStats:
-    return PlantStats(_stamp(r.header), r.impulse, r.valve_open, r.wheel_saturated)
+    return PlantStats(_stamp(r.header), r.impulse, r.valve_open, r.wheel_saturated,
+                      r.gas_used, r.gas_usable)
 
 
 _FROM_ROS: dict[type[Message], Callable[[Any], Message]] = {
@@ -491,6 +493,10 @@ _READERS: dict[str, Callable[[Any], Message]] = {
     **{alt: _FROM_ALTERNATE[alt] for s in MESSAGES.values() for alt in s.alternates},
 }
 """ROS 2 type → its fields (as mcap_ros2 decodes them) → a flatfloor message."""
+
+_GROWN = {"flatfloor_msgs/PlantStats": 16}
+"""Types that gained trailing float64 fields, and their bytes: the older, shorter form (a log
+written before) decodes with those fields 0 (PlantStats: ``gas_used``, ``gas_usable``)."""
 
 DECODABLE_TYPES = frozenset(_READERS)
 """ROS 2 types :func:`decode` turns into flatfloor messages."""
@@ -526,4 +532,10 @@ def decode(topic_or_type: str | type[Message], data: bytes | memoryview) -> Mess
     try:
         return read(_deserializer(name)(raw))
     except Exception as e:  # the decoder raises struct, index, value or Unicode errors
+        grown = _GROWN.get(name, 0)
+        if grown:
+            try:
+                return read(_deserializer(name)(raw + bytes(grown)))
+            except Exception:
+                pass
         raise RosDecodeError(f"{name}: cannot decode the message ({e})") from None

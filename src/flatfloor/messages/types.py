@@ -136,19 +136,24 @@ class PlannedTrajectory(Message):
 
 
 @message("flatfloor_msgs/PlantStats", topics.PLANT_STATS,
-         {"impulse_Ns": (), "valve_open_s": (), "wheel_saturated_s": ()})
+         {"impulse_Ns": (), "valve_open_s": (), "wheel_saturated_s": (), "gas_used_kg": (),
+          "gas_usable_kg": ()})
 @dataclass(frozen=True, slots=True)
 class PlantStats(Message):
     """What the simulated actuators delivered from the start of the run to ``stamp_ns`` (the
     truth, for metrics; a log-only message, no node subscribes to it).
 
     impulse_Ns : thrust impulse, all thrusters [N s]; valve_open_s : valve-open time summed
-    over the thrusters [s]; wheel_saturated_s : time the wheel spent at its speed limit [s].
+    over the thrusters [s]; wheel_saturated_s : time the wheel spent at its speed limit [s];
+    gas_used_kg : gas drawn from the thrusters' tank [kg]; gas_usable_kg : the gas a filled
+    tank delivers [kg] (0: not known, as in a log written before these two fields).
     """
 
     impulse_Ns: float
     valve_open_s: float
     wheel_saturated_s: float
+    gas_used_kg: float = 0.0
+    gas_usable_kg: float = 0.0
 
 
 

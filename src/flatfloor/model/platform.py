@@ -53,7 +53,8 @@ class Platform:
     Attributes
     ----------
     mass : float — [kg]
-    inertia : float — whole-system moment of inertia about z, I_b [kg m²]
+    inertia : float — whole-system moment of inertia about z through the centre of mass,
+        I_b [kg m²]
     wheel_inertia : float — I_w [kg m²]
     radius : float — outer radius [m]
     positions : ndarray, shape (n, 2) — thruster points of application, body frame [m]
@@ -62,6 +63,10 @@ class Platform:
     wheel_torque_limit : float — [N m]
     wheel_speed_limit : float — [rad/s]
     pad_radius : float — radius of the circle of the three air-bearing pads [m]
+    com_offset : ndarray, shape (2,) — the centre of mass from the geometric centre, body
+        frame [m] (default zero). The positions above are from the geometric centre; the
+        wrench matrix's torques are about the centre of mass, and the state the dynamics
+        integrate is the centre of mass's (:meth:`com_state`, :meth:`centre_state`)
     """
 
     mass: float
@@ -74,19 +79,22 @@ class Platform:
     wheel_torque_limit: float
     wheel_speed_limit: float
     pad_radius: float
+    com_offset: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     wrench_matrix: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         n = len(self.forces)
+        com = np.array(self.com_offset, dtype=float).reshape(2)
+        object.__setattr__(self, "com_offset", com)
+        # lever arms about the centre of mass (the positions themselves when it is the centre)
+        arm = self.positions - com if com.any() else self.positions
         w = np.zeros((3, 1 + n))
-        w[2, 0] = -1.0  # the wheel's motor torque reacts on the body
+        w[2, 0] = -1.0  # the wheel's motor torque reacts on the body (a couple: no lever arm)
         w[0, 1:] = self.directions[:, 0]
         w[1, 1:] = self.directions[:, 1]
-        w[2, 1:] = self.positions[:, 0] * self.directions[:, 1] - (
-            self.positions[:, 1] * self.directions[:, 0]
-        )
+        w[2, 1:] = arm[:, 0] * self.directions[:, 1] - arm[:, 1] * self.directions[:, 0]
         w.setflags(write=False)
-        for a in (self.positions, self.directions, self.forces):
+        for a in (self.positions, self.directions, self.forces, com):
             a.setflags(write=False)
         object.__setattr__(self, "wrench_matrix", w)
 
@@ -119,6 +127,29 @@ class Platform:
         a = np.radians([90.0, 210.0, 330.0])
         return self.pad_radius * np.column_stack((np.cos(a), np.sin(a)))
 
+    def pad_loads(self, weight: float) -> NDArray[np.float64]:
+        """The normal load on each pad of :meth:`pad_positions` [N], shape (3,), for the
+        weight ``weight`` [N] acting at the centre of mass: the statics of three supports,
+        Σ N_k = W and Σ N_k (p_k − c) = 0. Equal thirds (``weight / 3``) when the centre of
+        mass is the geometric centre. A load ≤ 0 means the centre of mass is outside the
+        pads' triangle (the platform would tip)."""
+        pads = self.pad_positions()
+        if not self.com_offset.any():
+            return np.full(len(pads), weight / len(pads))
+        a = np.vstack((np.ones(len(pads)), pads.T))  # rows: Σ N, Σ N x, Σ N y
+        b = weight * np.array([1.0, self.com_offset[0], self.com_offset[1]])
+        return np.linalg.solve(a, b)
+
+    def com_state(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The state of the centre of mass from that of the geometric centre, shape (7,):
+        position + R(θ) c, velocity + θ̇ ẑ × R(θ) c (the same array when c = 0)."""
+        return _moved(x, self.com_offset, 1.0)
+
+    def centre_state(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The state of the geometric centre from that of the centre of mass, shape (7,)
+        (the inverse of :meth:`com_state`; the same array when c = 0)."""
+        return _moved(x, self.com_offset, -1.0)
+
     def max_acceleration(self) -> tuple[float, float]:
         """Largest linear [m/s²] and angular [rad/s²] accelerations the thrusters alone can give
         along the worst body direction (a lower bound on authority, used to check requests)."""
@@ -129,3 +160,19 @@ class Platform:
         )
         torque = min(float(np.clip(w[2], 0, None).sum()), float(np.clip(-w[2], 0, None).sum()))
         return worst / self.mass, torque / self.inertia
+
+
+def _moved(x: NDArray[np.float64], c: NDArray[np.float64], sign: float) -> NDArray[np.float64]:
+    """The state ``x`` (shape (7,)) of the body point ``sign · c`` (body frame [m]) away."""
+    if not c.any():
+        return x
+    th, w = float(x[2]), float(x[5])
+    cs, sn = math.cos(th), math.sin(th)
+    rx = sign * (cs * c[0] - sn * c[1])
+    ry = sign * (sn * c[0] + cs * c[1])
+    out = np.array(x, dtype=float)
+    out[0] += rx
+    out[1] += ry
+    out[3] -= w * ry
+    out[4] += w * rx
+    return out

@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from flatfloor.analysis.effort import EffortModel, FloorLoad
 from flatfloor.analysis.figure_worker import FigureWorker
 from flatfloor.analysis.figures import save_figures
 from flatfloor.analysis.recorder import KEEP_SAMPLES
 from flatfloor.config import config_to_dict
-from flatfloor.errors import FlatfloorError
+from flatfloor.errors import FlatfloorError, Terminated
 from flatfloor.io.mcap_log import McapLog, Sink, TopicLogger, start_metadata, versions
 from flatfloor.io.outputs import TimeseriesWriter, write_json, write_timeseries
 from flatfloor.io.report import ReportRun, geometry_of, write_report
@@ -137,8 +138,8 @@ def record(
         _close(figure_worker)
         raise
     except BaseException as e:  # Ctrl-C, SIGTERM, a crash: the log and rows up to now
-        status = "interrupted" if isinstance(e, KeyboardInterrupt) else \
-            f"stopped ({type(e).__name__})"
+        status = ("terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+                  if isinstance(e, KeyboardInterrupt) else f"stopped ({type(e).__name__})")
         log.add_metadata("flatfloor.run", {"status": status})
         log.close()
         try:
@@ -186,11 +187,14 @@ def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None 
     that process (it is closed here); ``label``: the run's name in the report (default the
     folder's); ``source``: the log's path the report names (default ``out/log.mcap``)."""
     limit = run.desc.cfg.plant.wheel_speed_limit
+    result = run.outcome.result
     try:
+        load = FloorLoad.of_run(EffortModel.from_config(run.desc.cfg, run.floor), result.t,
+                                result.x)
         if figure_worker is not None:
-            paths = figure_worker.save(run.outcome.result, out / "figures", limit)
+            paths = figure_worker.save(result, out / "figures", limit, load)
         else:
-            paths = save_figures(run.outcome.result, out / "figures", limit)
+            paths = save_figures(result, out / "figures", limit, load=load)
     finally:
         _close(figure_worker)
     config = config_to_dict(run.desc.cfg)
@@ -198,7 +202,8 @@ def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None 
             "source": str(source or out / LOG_NAME), "truth": "/truth/state"}
     report = ReportRun(label or out.resolve().name or run.desc.name, run.outcome.result,
                        run.outcome.metrics, config, info, geometry_of(config),
-                       figures={p.stem: p for p in paths}, floor=run.floor, topics=run.topics)
+                       figures={p.stem: p for p in paths}, floor=run.floor, topics=run.topics,
+                       load=load)
     write_report([report], out)
     run.figures = paths
     return paths

@@ -43,6 +43,15 @@ with the uniform cubic B-spline weights ``B_0..B_3``.
 :meth:`FloorMap.height` / :meth:`FloorMap.gradient`; numba is imported only when it is first
 used (``floor_gradient_nb`` is made on first attribute access).
 
+Roughness and joints
+--------------------
+:func:`load_floor` adds ``floor.roughness`` (a seeded Gaussian random field,
+:func:`roughness_heights`) and ``floor.joints`` (steps or grooves between panels,
+:func:`joint_heights`) to the map's heights when the config asks for them
+(:func:`with_features`): on the map's own pixel grid when it resolves them, else on a finer
+2^N + 1 grid over the footprint; the result is a map like any other. Without them the map is
+the PNG's alone, read exactly as before.
+
 The plant kernel (:mod:`flatfloor.sim.kernel`) evaluates the gradient another way, faster:
 from the power-basis polynomial of the point's cell (:func:`_cell_slope_poly`, located by
 :func:`_cell_locate`), cached while a pad stays in its cell. That is the same surface, equal
@@ -53,6 +62,7 @@ from __future__ import annotations
 
 import math
 import struct
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -63,12 +73,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from PIL import Image
 
+from flatfloor.config import FLOOR_MAX_SIDE_PX, FLOOR_SAMPLES_PER_FEATURE
 from flatfloor.errors import FloorMapError
 
 if TYPE_CHECKING:
     from flatfloor.config import FloorConfig
 
-__all__ = ["FloorMap", "floor_gradient_nb", "load_floor", "DEFAULT_MAP"]
+__all__ = [
+    "FloorMap", "floor_gradient_nb", "load_floor", "DEFAULT_MAP", "roughness_heights",
+    "joint_heights", "with_features", "png_heights",
+]
 
 DEFAULT_MAP = ("data", "floors", "default.png")
 """Location of the shipped default map inside the ``flatfloor`` package."""
@@ -554,8 +568,7 @@ class FloorMap:
                 f"floor map {path}: height range {height_range!r} must be finite and ≥ 0 [m]"
             )
         _parse_size(size)  # fail on a bad size before reading the file
-        values, maxval = _read_png(Path(path))
-        return cls.from_array(values / maxval * hr, size)
+        return cls.from_array(png_heights(path, hr), size)
 
     # ---- evaluation --------------------------------------------------------------------
 
@@ -645,6 +658,38 @@ def _locate(
 # --------------------------------------------------------------------------------------------
 
 
+def _check_pixel_data(path: Path, name: str, n: int, depth: int) -> None:
+    """Refuse a PNG whose image data holds another number of rows than its header says (a
+    decoder would fill the missing rows with zeros). Non-interlaced: each of the n rows is
+    a filter byte and n pixels of ``depth`` bits."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise FloorMapError(f"{name}: cannot be read ({exc.strerror or exc})") from None
+    if data[28:29] not in (b"\0", b""):
+        return  # interlaced (Adam7): the rows are in passes; Pillow checks the passes
+    expected = n * (1 + n * depth // 8)
+    inflate = zlib.decompressobj()
+    got, pos = 0, 8
+    try:
+        while pos + 8 <= len(data):
+            length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+            if kind == b"IDAT":
+                got += len(inflate.decompress(data[pos + 8:pos + 8 + length],
+                                              expected + 1 - got))
+                if got > expected:
+                    break
+            elif kind == b"IEND":
+                break
+            pos += 12 + length
+    except zlib.error as exc:
+        raise FloorMapError(f"{name}: is a corrupt or truncated PNG ({exc})") from None
+    if got != expected:
+        rows = got / (1 + n * depth // 8)
+        raise FloorMapError(f"{name}: is a corrupt or truncated PNG (its pixel data holds "
+                            f"{rows:.4g} rows; the header says {n})")
+
+
 def _read_png(path: Path) -> tuple[NDArray[np.float64], int]:
     """Pixel values, shape (n, n) in image order, and maxval (255 or 65535) of a height-map PNG.
 
@@ -679,6 +724,7 @@ def _read_png(path: Path) -> tuple[NDArray[np.float64], int]:
     if n < 3 or (n - 1) & (n - 2) != 0:
         raise FloorMapError(f"{name}: is {width}×{height} px; the side must be 2^N+1 px, e.g. 513")
 
+    _check_pixel_data(path, name, n, depth)
     try:
         with Image.open(path) as img:
             img.load()
@@ -696,8 +742,166 @@ def _read_png(path: Path) -> tuple[NDArray[np.float64], int]:
 
 
 # --------------------------------------------------------------------------------------------
+# Roughness and joints: features added to a map's heights
+# --------------------------------------------------------------------------------------------
+
+
+def _smootherstep(s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``6 s⁵ − 15 s⁴ + 10 s³`` of ``s`` clamped to [0, 1]: 0 → 1 with zero first and second
+    derivatives at both ends (C²)."""
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * s * (s * (6.0 * s - 15.0) + 10.0)
+
+
+def roughness_heights(
+    shape: tuple[int, int], spacing: tuple[float, float], rms: float,
+    correlation_length: float, seed: int,
+) -> NDArray[np.float64]:
+    """Heights of a seeded stationary Gaussian random field on a grid.
+
+    The field has mean 0, variance ``rms²`` and correlation ``exp(−r² / ℓ²)`` at a distance
+    r (ℓ = ``correlation_length``: the correlation falls to 1/e at ℓ). It is white noise
+    (``numpy.random.default_rng(seed).standard_normal``, one value per grid point and per
+    point of a margin of 3ℓ around the grid) smoothed by the separable kernel
+    ``exp(−2 r² / ℓ²)``, whose autocorrelation is ``exp(−r² / ℓ²)``, truncated at 3ℓ
+    (e^−18), and scaled so that the variance of the discrete field is exactly ``rms²``.
+    Element-wise sums only, so the bits do not depend on the machine's BLAS or FFT.
+
+    Parameters
+    ----------
+    shape : (ny, nx) grid points, image order (row 0 is +y, column 0 is −x)
+    spacing : (dx, dy) grid spacing [m]
+    rms : root-mean-square height [m]
+    correlation_length : ℓ [m]
+    seed : seed of the noise, ≥ 0
+
+    Returns
+    -------
+    ndarray, shape (ny, nx) — heights [m]
+    """
+    ny, nx = shape
+    dx, dy = spacing
+    kernels = []
+    for d in (dx, dy):
+        half = int(math.ceil(3.0 * correlation_length / d))
+        r = np.arange(-half, half + 1) * d
+        kernels.append(np.exp(-2.0 * (r / correlation_length) ** 2))
+    kx, ky = kernels
+    mx, my = len(kx) - 1, len(ky) - 1
+    noise = np.random.default_rng(seed).standard_normal((ny + my, nx + mx))
+    rows = np.zeros((ny + my, nx))
+    for k, w in enumerate(kx):  # along x
+        rows += w * noise[:, k:k + nx]
+    field = np.zeros((ny, nx))
+    for k, w in enumerate(ky):  # along y
+        field += w * rows[k:k + ny, :]
+    scale = rms / math.sqrt(float(np.sum(kx * kx)) * float(np.sum(ky * ky)))
+    return field * scale
+
+
+def joint_heights(x: ArrayLike, y: ArrayLike, start: Sequence[float], end: Sequence[float],
+                  height: float, width: float, profile: str = "step") -> NDArray[np.float64]:
+    """Height [m] that a joint between floor panels adds at world points (x, y) [m].
+
+    With e the unit vector from ``start`` to ``end`` (length L) and n = (−e_y, e_x) the
+    normal to its left (seen from above, z up), a point is at distance ``d = (p − start)·n``
+    across the line and ``a = (p − start)·e`` along it. With w = ``width``:
+
+    - ``profile="step"``: ``height · S(d / w + 1/2)``: 0 on the right of the line, ``height``
+      on its left, the smootherstep S (C²) over |d| ≤ w/2;
+    - ``profile="groove"``: ``height · (1 − (2d / w)²)³`` for |d| < w/2, else 0: ``height``
+      on the line (negative: a groove; positive: a raised seam), C² at its edges;
+
+    times the taper along the line: 1 for 0 ≤ a ≤ L, ``S(1 + a / w)`` before the start and
+    ``S(1 − (a − L) / w)`` past the end (0 from w beyond the ends).
+    """
+    px, py = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    ex, ey = float(end[0]) - float(start[0]), float(end[1]) - float(start[1])
+    length = math.hypot(ex, ey)
+    ex, ey = ex / length, ey / length
+    rx, ry = px - float(start[0]), py - float(start[1])
+    d = ry * ex - rx * ey  # (p − start)·n with n = (−e_y, e_x)
+    a = rx * ex + ry * ey
+    if profile == "step":
+        across = _smootherstep(d / width + 0.5)
+    elif profile == "groove":
+        u = np.minimum((2.0 * d / width) ** 2, 1.0)
+        across = (1.0 - u) ** 3
+    else:
+        raise FloorMapError(f"floor joint profile {profile!r}: must be 'step' or 'groove'")
+    along = np.where(a < 0.0, _smootherstep(1.0 + a / width),
+                     np.where(a > length, _smootherstep(1.0 - (a - length) / width), 1.0))
+    return float(height) * across * along
+
+
+def _grid_points(n: int, side: float) -> NDArray[np.float64]:
+    """World coordinates [m] of n grid points spanning ``side`` [m], centred on 0."""
+    return -side / 2.0 + np.arange(n) * (side / (n - 1))
+
+
+def _side_points(side: float, spacing: float) -> int:
+    """The fewest grid points 2^N + 1 (3 … FLOOR_MAX_SIDE_PX) with a spacing of at most
+    ``spacing`` [m] over ``side`` [m]."""
+    n = 3
+    while (side / (n - 1) > spacing * (1.0 + 1e-12)) and n < FLOOR_MAX_SIDE_PX:
+        n = 2 * n - 1
+    return n
+
+
+def with_features(cfg: FloorConfig, base: FloorMap,
+                  base_heights: NDArray[np.float64] | None = None) -> FloorMap:
+    """The floor ``base`` with ``cfg.roughness`` and ``cfg.joints`` added to its heights.
+
+    The features are sampled on a grid fine enough for them (at least
+    :data:`~flatfloor.config.FLOOR_SAMPLES_PER_FEATURE` points per correlation length and per
+    joint width): the base map's own pixel grid if it is fine enough (``base_heights``, its
+    pixel heights [m] in image order, are then used as they are), else the fewest 2^N + 1
+    points per side that are (the base surface evaluated there). A flat base takes
+    ``cfg.size``. The sum is a new map (:meth:`FloorMap.from_array`).
+    """
+    if base.flat:
+        size = _parse_size(cfg.size)
+    else:
+        size = base.size
+    lengths = [j.width for j in cfg.joints]
+    if cfg.roughness is not None:
+        lengths.append(cfg.roughness.correlation_length)
+    need = min(lengths) / FLOOR_SAMPLES_PER_FEATURE
+    if (not base.flat and base_heights is not None and 1.0 / base.inv_dx <= need * (1 + 1e-12)
+            and 1.0 / base.inv_dy <= need * (1 + 1e-12)):
+        heights = np.array(base_heights, dtype=float)
+        ny, nx = heights.shape
+    else:
+        nx, ny = _side_points(size[0], need), _side_points(size[1], need)
+        if base.flat:
+            heights = np.zeros((ny, nx))
+        else:
+            ys = _grid_points(ny, size[1])[::-1]  # image order: row 0 is +y
+            heights = np.asarray(base.height(_grid_points(nx, size[0])[None, :], ys[:, None]),
+                                 dtype=float)
+    xs = _grid_points(nx, size[0])[None, :]
+    ys = _grid_points(ny, size[1])[::-1][:, None]
+    if cfg.roughness is not None:
+        r = cfg.roughness
+        heights = heights + roughness_heights(
+            (ny, nx), (size[0] / (nx - 1), size[1] / (ny - 1)), r.rms, r.correlation_length,
+            r.seed)
+    for j in cfg.joints:
+        heights = heights + joint_heights(xs, ys, j.start, j.end, j.height, j.width,
+                                          j.profile)
+    return FloorMap.from_array(heights, size)
+
+
+# --------------------------------------------------------------------------------------------
 # From the configuration
 # --------------------------------------------------------------------------------------------
+
+
+def _map_path(cfg: FloorConfig, base_dir: Path | None) -> Path:
+    path = Path(cfg.map).expanduser()
+    if not path.is_absolute():
+        path = (base_dir if base_dir is not None else Path.cwd()) / path
+    return path
 
 
 def load_floor(cfg: FloorConfig, base_dir: Path | None = None) -> FloorMap:
@@ -706,15 +910,36 @@ def load_floor(cfg: FloorConfig, base_dir: Path | None = None) -> FloorMap:
     ``cfg.map``: ``"flat"`` → :meth:`FloorMap.flat_floor`; ``"default"`` → the shipped
     ``flatfloor/data/floors/default.png``; anything else is a PNG path, relative paths taken
     from ``base_dir`` (e.g. the config file's folder) or else the working directory. The PNG is
-    read with ``cfg.size`` [m] and ``cfg.height_range`` [m].
+    read with ``cfg.size`` [m] and ``cfg.height_range`` [m]. ``cfg.roughness`` and
+    ``cfg.joints``, when given, are added to it (:func:`with_features`); without them the map
+    is the PNG's alone.
     """
+    if not cfg.featured:
+        if cfg.map == "flat":
+            return FloorMap.flat_floor()
+        if cfg.map == "default":
+            ref = resources.files("flatfloor").joinpath(*DEFAULT_MAP)
+            with resources.as_file(ref) as path:
+                return FloorMap.from_png(path, cfg.size, cfg.height_range)
+        return FloorMap.from_png(_map_path(cfg, base_dir), cfg.size, cfg.height_range)
     if cfg.map == "flat":
-        return FloorMap.flat_floor()
+        return with_features(cfg, FloorMap.flat_floor())
     if cfg.map == "default":
         ref = resources.files("flatfloor").joinpath(*DEFAULT_MAP)
         with resources.as_file(ref) as path:
-            return FloorMap.from_png(path, cfg.size, cfg.height_range)
-    path = Path(cfg.map).expanduser()
-    if not path.is_absolute():
-        path = (base_dir if base_dir is not None else Path.cwd()) / path
-    return FloorMap.from_png(path, cfg.size, cfg.height_range)
+            heights = png_heights(path, cfg.height_range)
+    else:
+        heights = png_heights(_map_path(cfg, base_dir), cfg.height_range)
+    return with_features(cfg, FloorMap.from_array(heights, cfg.size), heights)
+
+
+def png_heights(path: str | Path, height_range: float) -> NDArray[np.float64]:
+    """The heights [m] of a height-map PNG's pixels, shape (n, n), image order: what
+    :meth:`FloorMap.from_png` fits its spline to."""
+    hr = float(height_range)
+    if not math.isfinite(hr) or hr < 0.0:
+        raise FloorMapError(
+            f"floor map {path}: height range {height_range!r} must be finite and ≥ 0 [m]"
+        )
+    values, maxval = _read_png(Path(path))
+    return values / maxval * hr

@@ -9,7 +9,15 @@ dynamics, :func:`flatfloor.model.dynamics.state_derivative`, compiled by numba, 
   model: no floor torque);
 - the wheel: the motor torque clipped to its limit, no torque that would drive the wheel past
   its speed limit, and viscous plus (smoothed) Coulomb bearing friction, which acts between
-  wheel and body.
+  wheel and body;
+- optionally (the truth plant's fidelity effects, arguments ``loads``, ``extra``, ``motor``):
+  each pad's own share of the weight (a centre of mass off the centre), the wheel motor's
+  first-order lag (its torque an eighth RK4 state), and the air bearings' constant and viscous
+  residual force and torque. Without them numba compiles the kernel without their code (the
+  ``is None`` branches are pruned), so the fast path is unchanged.
+
+The state integrated is that of the centre of mass, with the contacts' and thrusters' lever
+arms from it.
 
 :func:`advance_reference` is the same model written with numpy and the numpy floor, used to
 check the kernel.
@@ -454,6 +462,9 @@ def advance(
     nx: int,
     ny: int,
     flat: int,
+    loads: NDArray[np.float64] | None = None,
+    extra: NDArray[np.float64] | None = None,
+    motor: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], int]:
     """Integrate ``len(u_steps)`` RK4 steps of ``dt`` [s].
 
@@ -463,8 +474,19 @@ def advance(
     u_steps : ndarray, shape (k, 1 + n) — input of each step: [τ command, thruster forces]
         [N m, N …]
     wrench : ndarray, shape (3, 1 + n) — :attr:`Platform.wrench_matrix`
-    pads : ndarray, shape (p, 2), p ≥ 1 — floor contacts, body frame [m]
+    pads : ndarray, shape (p, 2), p ≥ 1 — floor contacts, body frame, from the centre of
+        mass [m]
     coeffs … flat : :meth:`FloorMap.kernel_args`
+    loads, extra, motor : the truth plant's optional effects, given all three or none (none:
+        equal shares of the weight, no residual wrench, no motor lag; the fast path):
+
+        - ``loads``, shape (p,): each contact's normal load [N] (its share of m g);
+        - ``extra``, shape (6,): [T_m, F_bx, F_by, T_b, c_v, c_ω] — the wheel motor's time
+          constant [s] (0: the torque follows its command at once), the air bearings'
+          constant body-frame force [N] and torque [N m], and their viscous coefficients
+          [N s/m], [N m s/rad];
+        - ``motor``, shape (1,): the motor's torque [N m], read at the start and written at
+          the end (the lag's state).
 
     Returns
     -------
@@ -484,13 +506,34 @@ def advance(
     vector = npads <= LANES
     width = max(npads, LANES)  # L: columns of the per-contact arrays
     share = mass * GRAVITY / npads
-    gu = -share * inv_dx  # the cell polynomials give the pad force [N] directly
-    gv = -share * inv_dy
-    # per-contact arrays, one column per contact (contact-minor, for the vector loads)
+    # per-contact arrays, one column per contact (contact-minor, for the vector loads); the
+    # scales make the cell polynomials give the pad force [N] directly
     pads_t = np.zeros((2, width))
+    gus = np.zeros(width)
+    gvs = np.zeros(width)
     for i in range(npads):
         pads_t[0, i] = pads[i, 0]
         pads_t[1, i] = pads[i, 1]
+        if loads is None:
+            gus[i] = -share * inv_dx
+            gvs[i] = -share * inv_dy
+        else:
+            gus[i] = -loads[i] * inv_dx
+            gvs[i] = -loads[i] * inv_dy
+    # the optional effects (see above)
+    lag = False
+    t_m = bfx = bfy = btz = c_v = c_w = 0.0
+    a7 = 0.0
+    if extra is not None:
+        t_m = extra[0]
+        lag = t_m > 0.0
+        bfx = extra[1]
+        bfy = extra[2]
+        btz = extra[3]
+        c_v = extra[4]
+        c_w = extra[5]
+    if motor is not None:
+        a7 = motor[0]
     cells = np.full((2, width), np.nan)
     poly = np.zeros((CELL_POLY_SIZE, width))
     vpx = _v_load(pads_t, 0)
@@ -517,13 +560,19 @@ def advance(
         tau_cmd = u_steps[k, 0]
         # stage state b, its (sin, cos) and the weighted sum r = k1 + 2 k2 + 2 k3 + k4
         b0, b1, b2, b3, b4, b5, b6 = a0, a1, a2, a3, a4, a5, a6
+        b7 = a7
         sb = s0
         cb = c0
-        r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
+        r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
         for stage in range(4):
             tau, tw, sat = wheel_torque(tau_cmd, b6, torque_limit, speed_limit, visc, coul)
             if stage == 0 and sat:
                 saturated += 1
+            d7 = 0.0
+            if extra is not None:
+                if lag:  # the motor's torque lags its (limited) command
+                    d7 = (tau - b7) / t_m
+                    tau = b7
             fx = 0.0
             fy = 0.0
             tz = 0.0
@@ -552,11 +601,15 @@ def advance(
                     for i in range(npads):
                         fpx, fpy, rx, ry = _pad_force(
                             i, b0, b1, sb, cb, pads_t, cells, poly, coeffs, x0, y0, inv_dx,
-                            inv_dy, nx, ny, gu, gv,
+                            inv_dy, nx, ny, gus[i], gvs[i],
                         )
                         fx += fpx
                         fy += fpy
                         tz += _fma(rx, fpy, -ry * fpx)
+            if extra is not None:  # the air bearings' residual force and torque
+                fx += cb * bfx - sb * bfy - c_v * b3
+                fy += sb * bfx + cb * bfy - c_v * b4
+                tz += btz - c_w * b5
             d = _f(
                 (b0, b1, b2, b3, b4, b5, b6),
                 (tau, fbx, fby, tb),
@@ -579,6 +632,8 @@ def advance(
             r4 = _fma(wk, d[4], r4)
             r5 = _fma(wk, d[5], r5)
             r6 = _fma(wk, d[6], r6)
+            if extra is not None:
+                r7 = _fma(wk, d7, r7)
             if stage < 3:
                 hs = h if stage < 2 else dt
                 b0 = _fma(hs, d[0], a0)
@@ -588,6 +643,8 @@ def advance(
                 b4 = _fma(hs, d[4], a4)
                 b5 = _fma(hs, d[5], a5)
                 b6 = _fma(hs, d[6], a6)
+                if extra is not None:
+                    b7 = _fma(hs, d7, a7)
                 sb, cb = _rotate(s0, c0, hs * d[2])
         a0 = _fma(w, r0, a0)
         a1 = _fma(w, r1, a1)
@@ -596,16 +653,51 @@ def advance(
         a4 = _fma(w, r4, a4)
         a5 = _fma(w, r5, a5)
         a6 = _fma(w, r6, a6)
+        if extra is not None:
+            a7 = _fma(w, r7, a7)
         s0 = math.sin(a2)
         c0 = math.cos(a2)
+    if motor is not None:
+        motor[0] = a7
     return np.array([a0, a1, a2, a3, a4, a5, a6]), saturated
 
 
 def contact_points(platform: Platform, contact: str) -> NDArray[np.float64]:
-    """Floor contacts in the body frame, shape (p, 2): the three pads, or the centre."""
+    """Floor contacts in the body frame from the centre of mass, shape (p, 2): the three pads,
+    or one contact at the centre of mass (which carries the whole weight, so no torque)."""
     if contact == "single":
         return np.zeros((1, 2))
-    return np.ascontiguousarray(platform.pad_positions())
+    pads = platform.pad_positions()
+    if platform.com_offset.any():
+        pads = pads - platform.com_offset
+    return np.ascontiguousarray(pads)
+
+
+def contact_loads(platform: Platform, contact: str, mass: float) -> NDArray[np.float64]:
+    """The normal load of each contact of :func:`contact_points` [N], shape (p,), for the
+    mass ``mass`` [kg]: the weight at the centre of mass shared by the pads' statics
+    (:meth:`Platform.pad_loads`), or the whole weight on a single contact."""
+    if contact == "single":
+        return np.array([mass * GRAVITY])
+    return platform.pad_loads(mass * GRAVITY)
+
+
+def contact_wrench(
+    x: NDArray[np.float64], pads: NDArray[np.float64], loads: NDArray[np.float64],
+    floor: FloorMap,
+) -> tuple[float, float, float]:
+    """The floor's world-frame force (F_x, F_y) [N] and its torque [N m] about the body point
+    at ``x[0:2]`` [m] (heading ``x[2]``): each contact at the body-frame offset ``pads[k]``
+    (shape (p, 2), from that point [m]) pushed by ``−loads[k] ∇h`` (``loads`` shape (p,)
+    [N]). The numpy form of the kernel's floor model (the kernel takes the point to be the
+    centre of mass)."""
+    if floor.flat:
+        return 0.0, 0.0, 0.0
+    c, s = np.cos(x[2]), np.sin(x[2])
+    r = pads @ np.array([[c, s], [-s, c]])
+    gx, gy = floor.gradient(x[0] + r[:, 0], x[1] + r[:, 1])
+    px, py = -loads * np.asarray(gx), -loads * np.asarray(gy)
+    return float(px.sum()), float(py.sum()), float(np.sum(r[:, 0] * py - r[:, 1] * px))
 
 
 def advance_reference(
@@ -617,8 +709,16 @@ def advance_reference(
     pads: NDArray[np.float64],
     visc: float = 0.0,
     coul: float = 0.0,
+    loads: NDArray[np.float64] | None = None,
+    extra: NDArray[np.float64] | None = None,
+    motor: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Numpy reference of :func:`advance` (slow; for tests and the benchmark's peer)."""
+    """Numpy reference of :func:`advance` (slow; for tests and the benchmark's peer), with
+    the same optional ``loads``, ``extra`` and ``motor`` (updated in place)."""
+    share = np.full(len(pads), platform.mass * GRAVITY / len(pads)) if loads is None else (
+        np.asarray(loads, dtype=float))
+    ex = np.zeros(6) if extra is None else np.asarray(extra, dtype=float)
+    lag = ex[0] > 0.0
 
     def f(xx: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         w = xx[6]
@@ -626,25 +726,27 @@ def advance_reference(
         lim = platform.wheel_speed_limit
         if (w >= lim and tau > 0.0) or (w <= -lim and tau < 0.0):
             tau = 0.0
+        d7 = 0.0
+        if lag:
+            d7 = (tau - xx[7]) / ex[0]
+            tau = xx[7]
         friction = -visc * w - coul * np.tanh(w / COULOMB_SMOOTHING)
-        fx = fy = tz = 0.0
-        if not floor.flat:
-            c, s = np.cos(xx[2]), np.sin(xx[2])
-            r = pads @ np.array([[c, s], [-s, c]])
-            gx, gy = floor.gradient(xx[0] + r[:, 0], xx[1] + r[:, 1])
-            share = platform.mass * GRAVITY / len(pads)
-            px, py = -share * np.asarray(gx), -share * np.asarray(gy)
-            fx, fy = float(px.sum()), float(py.sum())
-            tz = float(np.sum(r[:, 0] * py - r[:, 1] * px))
+        c, s = np.cos(xx[2]), np.sin(xx[2])
+        fx, fy, tz = contact_wrench(xx, pads, share, floor)
+        fx += c * ex[1] - s * ex[2] - ex[4] * xx[3]
+        fy += s * ex[1] + c * ex[2] - ex[4] * xx[4]
+        tz += ex[3] - ex[5] * xx[5]
         uu = u.copy()
         uu[0] = tau
-        return _dyn.xdot(xx, uu, platform, (fx, fy, tz, friction))
+        return np.append(_dyn.xdot(xx[:7], uu, platform, (fx, fy, tz, friction)), d7)
 
-    xs = np.array(x, dtype=float)
+    xs = np.append(np.array(x, dtype=float), 0.0 if motor is None else motor[0])
     for u in u_steps:
         k1 = f(xs, u)
         k2 = f(xs + 0.5 * dt * k1, u)
         k3 = f(xs + 0.5 * dt * k2, u)
         k4 = f(xs + dt * k3, u)
         xs = xs + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return xs
+    if motor is not None:
+        motor[0] = xs[7]
+    return xs[:7]

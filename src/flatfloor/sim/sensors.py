@@ -3,6 +3,11 @@
 Noise as in the paper: additive white Gaussian noise on (x, y), (ẋ, ẏ) and θ̇; for the
 orientation a noise angle δ ~ N(0, σ_angle) is turned into the unit quaternion of a rotation
 about z and multiplied onto the true orientation, so the measured heading stays on the circle.
+
+The motion capture tracks a marker ``sensors.marker_offset`` from the platform's geometric
+centre (the point of the truth state), and reports it in its own frame, rotated
+``sensors.frame_rotation_deg`` from the floor's and with the floor's origin at
+``sensors.frame_offset`` (both zero by default: it sees the centre, in the floor's frame).
 """
 
 from __future__ import annotations
@@ -50,6 +55,10 @@ class MotionCapture(EventSource, Node):
         self.latency_ns = seconds_to_ns(cfg.latency)
         self._sigma_angle = math.radians(cfg.sigma_angle_deg)
         self._sigmas = (cfg.sigma_position, cfg.sigma_velocity, cfg.sigma_angular_velocity)
+        self._marker = (float(cfg.marker_offset[0]), float(cfg.marker_offset[1]))
+        self._frame = (math.radians(cfg.frame_rotation_deg), float(cfg.frame_offset[0]),
+                       float(cfg.frame_offset[1]))
+        self._offsets = any(self._marker) or any(self._frame)
         self._seed_state = rng.bit_generator.state
         self.rng = rng
         self.dropped = 0
@@ -98,9 +107,26 @@ class MotionCapture(EventSource, Node):
                     self.report(stamp_ns, f"{what} ({until})")
         return active
 
+    def capture(self, x: tuple[float, ...]) -> tuple[float, float, float, float, float]:
+        """The marker's (x, y, θ, ẋ, ẏ) in the capture frame, noise-free, from the true
+        state ``x`` (of the geometric centre, length ≥ 6): the marker at p + R(θ) m moving at
+        v + θ̇ ẑ × R(θ) m, then the capture frame's p_c = R(φ) p + o, θ_c = θ + φ,
+        v_c = R(φ) v. θ̇ is the same in both frames."""
+        x0, x1, th, v0, v1, w = x[:6]
+        mx, my = self._marker
+        phi, ox, oy = self._frame
+        c, s = math.cos(th), math.sin(th)
+        rx, ry = c * mx - s * my, s * mx + c * my
+        px, py, vx, vy = x0 + rx, x1 + ry, v0 - w * ry, v1 + w * rx
+        cf, sf = math.cos(phi), math.sin(phi)
+        return (cf * px - sf * py + ox, sf * px + cf * py + oy, th + phi,
+                cf * vx - sf * vy, sf * vx + cf * vy)
+
     def measure(self, state: PlatformState) -> MocapPose:
         """One noisy sample of the true state (draws from the rng)."""
         x0, x1, th, v0, v1, w, _ = state.x.tolist()
+        if self._offsets:
+            x0, x1, th, v0, v1 = self.capture((x0, x1, th, v0, v1, w))
         k = self._noise_at
         if self._batched and k < len(self._noise):
             self._noise_at = k + 6
