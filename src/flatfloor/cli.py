@@ -79,12 +79,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate(signum: int, frame: object) -> None:
-    from flatfloor.errors import Terminated
-
-    raise Terminated()
-
-
 EXIT_STATUS = {"ok": 0, "fault": 1, "bad input": 2, "interrupted": 130, "terminated": 143}
 """The exit statuses (README, "Faults and bad input"): 1 a fault while running (a module
 failed, a node was lost, the system refused a write, e.g. a full disk), 2 a bad input, 130
@@ -95,14 +89,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (:data:`EXIT_STATUS`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = None
+    previous = {}
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminate)
+        from flatfloor.interrupts import handle
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is not signal.SIG_IGN:  # e.g. nohup's: left alone
+                previous[sig] = signal.signal(sig, handle)
     try:
         return _dispatch(parser, args)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def _interrupt_in(e: BaseException) -> BaseException | None:

@@ -484,3 +484,22 @@ def test_a_plugin_that_exits_at_import_is_an_error(tmp_path, capsys, monkeypatch
                                         "controller.type=quits.py:C", "--out", "o"]))
     assert "importing quits.py called sys.exit(0)" in line
     assert siblings(tmp_path) == ["quits.py"]
+
+
+def test_a_signal_inside_a_log_write_waits_for_the_end_of_the_record():
+    from flatfloor.errors import Terminated
+    from flatfloor.interrupts import checkpoint, deferred, handle
+
+    with deferred(until_checkpoint=True):
+        handle(signal.SIGTERM, None)  # as if the signal came while a chunk was written
+        written = True
+    assert written
+    with pytest.raises(Terminated):
+        checkpoint()
+    checkpoint()  # raised once
+    with pytest.raises(KeyboardInterrupt), deferred():
+        handle(signal.SIGINT, None)
+        reached_end_of_section = True
+    assert reached_end_of_section
+    with pytest.raises(KeyboardInterrupt):
+        handle(signal.SIGINT, None)

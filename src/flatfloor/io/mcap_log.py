@@ -46,6 +46,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from flatfloor._version import __version__
 from flatfloor.errors import FlatfloorError
+from flatfloor.interrupts import checkpoint, deferred
 from flatfloor.messages import ros as rt
 from flatfloor.messages.registry import MESSAGES
 from flatfloor.messages.schemas import normalise_type
@@ -99,6 +100,11 @@ class Sink(Protocol):
               publish_time_ns: int) -> None: ...
 
 
+_WHOLE_RECORD = deferred(until_checkpoint=True)
+"""A write to the log is never cut in two by Ctrl-C or SIGTERM: they wait for the next
+:func:`~flatfloor.interrupts.checkpoint` (the end of a logged sample, or of the log)."""
+
+
 class _Unbuffered:
     """The log file as the ``mcap`` writer's output: every write reaches the OS at once (the
     writer puts a buffer in front of a raw file, which would hold back small chunks)."""
@@ -109,8 +115,9 @@ class _Unbuffered:
 
     def write(self, data: bytes) -> int:
         view = memoryview(data)
-        while view:
-            view = view[self._f.write(view):]
+        with _WHOLE_RECORD:  # one record (or chunk) at a time: Ctrl-C waits for its end
+            while view:
+                view = view[self._f.write(view):]
         self._pos += len(data)
         return len(data)
 
@@ -233,6 +240,7 @@ class McapLog:
             self._writer.finish()
         finally:
             self._file.close()
+        checkpoint()
 
 
 # ----------------------------------------------------------------------------- run logging
@@ -394,6 +402,7 @@ class TopicLogger:
                 self.on_sample(t_ns)
             for flush in self._flushes:
                 flush()
+            checkpoint()  # a Ctrl-C that came while a record was written
 
     def _log_stats(self, msg: Message | None) -> None:
         if not isinstance(msg, PlantStats):
