@@ -49,6 +49,10 @@ def test_run_save_writes_what_the_cli_writes(tmp_path: Path) -> None:
     assert (api / "events.json").read_bytes() == (cli / "events.json").read_bytes()
     assert _messages(api / "log.mcap") == _messages(cli / "log.mcap")
     assert r.metrics == m_api
+    assert not (api / "figures").exists()  # as the command: PNGs only when asked for
+    with_figures = r.save(tmp_path / "figs", figures=True)
+    assert {p.name for p in (with_figures / "figures").iterdir()} >= {"ground_track.png",
+                                                                     "errors.png"}
 
 
 def test_run_exposes_metrics_timeseries_and_a_dataframe() -> None:

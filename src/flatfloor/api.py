@@ -97,11 +97,13 @@ class Run:
                               ) from None
         return pd.DataFrame(self.timeseries)
 
-    def save(self, directory: str | Path, overwrite: bool = False) -> Path:
+    def save(self, directory: str | Path, overwrite: bool = False, figures: bool = False
+             ) -> Path:
         """Write the files ``flatfloor run SCENARIO --out directory`` writes for this run:
-        ``metrics.json``, ``timeseries.csv``, ``events.json``, ``log.mcap``, ``figures/*.png``
-        and ``report.html``, the folder built whole as the command builds it (an earlier
-        result there is replaced only with ``overwrite``). Returns the folder.
+        ``metrics.json``, ``timeseries.csv``, ``events.json``, ``log.mcap`` and
+        ``report.html``, and with ``figures`` (``--figures``) ``figures/*.png``, the folder
+        built whole as the command builds it (an earlier result there is replaced only with
+        ``overwrite``). Returns the folder.
 
         Raises
         ------
@@ -112,7 +114,7 @@ class Run:
             for name in DATA_FILES:
                 shutil.copyfile(Path(self._folder.name) / name, folder.building / name)
             write_views(self._recorded, folder.building, label=folder.path.name,
-                        source=Path(directory) / "log.mcap")
+                        source=Path(directory) / "log.mcap", figures=figures)
             return folder.commit()
 
     def __repr__(self) -> str:

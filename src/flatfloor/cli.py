@@ -40,10 +40,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    run = sub.add_parser("run", help="run a scenario and write metrics, timeseries and figures")
+    run = sub.add_parser("run", help="run a scenario and write metrics, timeseries, log and report")
     scenarios = registry.names()
     run.add_argument("scenario", choices=scenarios, metavar="SCENARIO",
                      help="one of: " + ", ".join(scenarios))
+    run.add_argument("mission_file", nargs="?", metavar="FILE.yaml",
+                     help="mission: the mission file (sets scenario.mission_file)")
+    run.add_argument("--trajectory", metavar="FILE",
+                     help="track: the plan to follow, a flatfloor plan JSON or a CSV "
+                          "t,x,y,theta[,vx,vy,omega] (sets scenario.trajectory_file)")
     run.add_argument("--floor", metavar="flat|default|PATH.png",
                      help="floor height map (sets floor.map)")
     run.add_argument("--seed", type=int, help="random seed (sets seed)")
@@ -71,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     from flatfloor.commands.report import add_report_parser
 
     add_report_parser(sub)
+    from flatfloor.commands.figures import add_figures_parser
+
+    add_figures_parser(sub)
 
     from flatfloor.commands.sweep import add_sweep_parser
 
@@ -148,6 +156,10 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             from flatfloor.commands.report import run_report
 
             return run_report(args)
+        if args.command == "figures":
+            from flatfloor.commands.figures import run_figures
+
+            return run_figures(args)
         if args.command == "sweep":
             from flatfloor.commands.sweep import run_sweep
 

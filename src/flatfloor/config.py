@@ -838,6 +838,12 @@ class ScenarioConfig(Section):
     line_to: Vec2 = Field((2.0, 1.5), description="line: end at rest [m]")
     line_duration: Positive = Field(60.0, description="line: planned move [s]")
     hold: NonNegative = Field(20.0, description="line: hold at the end [s]")
+    mission_file: str | None = Field(
+        None, description="mission: the mission file (YAML: waypoints, hold), a path; "
+        "flatfloor run mission FILE.yaml sets it")
+    trajectory_file: str | None = Field(
+        None, description="track: the plan to follow, a path: a flatfloor plan JSON or a CSV "
+        "t,x,y,theta[,vx,vy,omega]; flatfloor run track --trajectory FILE sets it")
 
 
 class RuntimeConfig(Section):

@@ -11,7 +11,13 @@ import pytest
 from scipy.optimize import linprog
 
 import flatfloor
-from flatfloor.analysis.effort import EffortModel, FloorLoad, ImpulseBound, least_thrust
+from flatfloor.analysis.effort import (
+    EffortModel,
+    FloorLoad,
+    ImpulseBound,
+    _least_thrust_by_pairs,
+    least_thrust,
+)
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.result import SimResult
 from flatfloor.config import FloorConfig, load_config
@@ -44,8 +50,12 @@ def test_least_thrust_is_each_samples_own_lp():
     dirs = np.column_stack((np.cos(a) * ESA_DIRS[:, 0] - np.sin(a) * ESA_DIRS[:, 1],
                             np.sin(a) * ESA_DIRS[:, 0] + np.cos(a) * ESA_DIRS[:, 1]))
     forces = rng.uniform(8, 11, 8)
-    demand = rng.normal(0, 6, (40, 2))
+    demand = rng.normal(0, 6, (200, 2))
     got = least_thrust(dirs, forces, demand)
+    by_pairs, solved = _least_thrust_by_pairs(dirs, forces, demand)
+    # most rows by a certified pair of thrusters, the rest (beyond a pair's thrust) by HiGHS
+    assert 0.5 < solved.mean() < 1.0
+    assert np.array_equal(got[solved], by_pairs[solved])
     for d, g in zip(demand, got, strict=True):
         one = linprog(np.ones(8), A_eq=dirs.T, b_eq=d, bounds=list(zip(np.zeros(8), forces,
                                                                         strict=True)),
@@ -264,7 +274,8 @@ def test_a_run_and_its_log_have_the_floor_and_wheel_section(tmp_path):
     over = ["--set", "scenario.line_duration=10", "--set", "scenario.hold=0",
             "--set", "floor.roughness={rms: 1.0e-4, correlation_length: 0.1}"]
     out = tmp_path / "run"
-    assert main(["run", "line", "--floor", "default", "--quiet", "--out", str(out), *over]) == 0
+    assert main(["run", "line", "--floor", "default", "--quiet", "--figures", "--out", str(out),
+                 *over]) == 0
     assert (out / "figures" / "floor_wheel.png").is_file()
     page = (out / "report.html").read_text()
     assert "Floor and wheel" in page and "wheel momentum limit" in page
@@ -272,3 +283,17 @@ def test_a_run_and_its_log_have_the_floor_and_wheel_section(tmp_path):
     assert main(["report", str(out / "log.mcap"), "--out", str(rep), "--quiet"]) == 0
     assert (rep / "figures" / "floor_wheel.png").is_file()
     assert "Floor and wheel" in (rep / "report.html").read_text()
+
+
+def test_rows_before_the_first_pose_of_a_recording_are_not_counted():
+    m = 40
+    t = np.arange(m) * 0.1
+    ref = np.zeros((m, 7))
+    ref[:, 0] = t * 0.01
+    x = ref.copy()
+    x[:, 0] += 0.02  # 2 cm behind the plan in x, everywhere it is seen
+    x[:5] = np.nan  # the reference starts before the motion capture's first sample
+    acc = MetricsAccumulator()
+    acc.add(SimResult(t, x, ref, np.full((m, 7), np.nan), x, np.zeros((m, 9))))
+    errors = acc.errors()
+    assert errors["e_x_m"] == pytest.approx(0.02) and errors["e_y_m"] == 0.0

@@ -40,15 +40,46 @@ def coast_run(tmp_path_factory):
     return out
 
 
+def _page_data(page: str) -> dict:
+    return json.loads(page.split('id="flatfloor-data">', 1)[1].split("</script>", 1)[0])
+
+
 def test_run_writes_log_and_report(circle_run):
     names = {p.name for p in circle_run.iterdir()}
-    assert {"metrics.json", "timeseries.csv", "log.mcap", "report.html", "figures"} <= names
+    assert {"metrics.json", "timeseries.csv", "log.mcap", "report.html"} <= names
+    assert "figures" not in names  # PNGs only with --figures: the report draws its plots
     assert not any(n.endswith((".tmp", ".partial.mcap")) or n.startswith(".") for n in names
                    if n != ".flatfloor.json")  # the marker of a complete result
     page = (circle_run / "report.html").read_text()
     assert "http://" not in page and "https://" not in page  # nothing fetched from a network
-    assert page.count("data:image/png;base64,") >= 6  # the figures and the floor map
+    assert "<script src" not in page and "<link rel=\"stylesheet\"" not in page
+    assert page.count("data:image/png;base64,") == 1  # the floor map only
     assert "7.59" in page and "44.4" in page and "51.2" in page  # the paper's Table 2
+    for name in ("ground_track", "coordinates", "velocities", "wheel", "errors", "thrusters",
+                 "floor_wheel"):
+        assert f'data-plot="{name}"' in page
+    # the plots' samples are the run's: every sample of this 60 s run, errors in cm
+    plots = _page_data(page)["plots"][0]
+    ts = np.genfromtxt(circle_run / "timeseries.csv", delimiter=",", names=True)
+    assert plots["t"] == pytest.approx(ts["t"], abs=1e-4)
+    assert plots["x"] == pytest.approx(ts["x"], abs=1e-5)
+    e = 100 * np.hypot(ts["x"] - ts["ref_x"], ts["y"] - ts["ref_y"])
+    assert plots["exy"] == pytest.approx(e, abs=1e-4)
+    opened = sum(b - a for a, b in plots["valves"][0])  # f0's open time, from its spans
+    assert opened == pytest.approx(ts["f0"].sum() * 0.1, abs=1e-3)
+    assert plots["load"]["limit"] == pytest.approx(0.047 * 62.83, rel=1e-3)
+    assert len(plots["along"]) == len(plots["cross"]) == len(plots["t"])
+    assert np.hypot(plots["along"], plots["cross"]) == pytest.approx(plots["exy"], abs=1e-3)
+    assert [n.split()[0] for n in plots["valve_labels"]] == [f"f{i}" for i in range(8)]
+
+
+def test_run_with_figures_flag_writes_the_pngs(tmp_path):
+    out = tmp_path / "figs"
+    assert main(["run", "coast", "--out", str(out), "--quiet", "--figures",
+                 "--set", "scenario.duration=5"]) == 0
+    assert {p.name for p in (out / "figures").iterdir()} == {
+        f"{n}.png" for n in ("ground_track", "coordinates", "velocities", "wheel", "errors",
+                             "thrusters", "floor_wheel")}
 
 
 @pytest.mark.parametrize("fixture", ["circle_run", "coast_run"])
@@ -61,7 +92,10 @@ def test_report_reproduces_the_runs_metrics(fixture, request, tmp_path):
     assert got == want  # exactly: errors from the messages, stats from /plant/stats
     assert {p.name for p in (out / "figures").iterdir()} >= {
         "ground_track.png", "coordinates.png", "wheel.png", "thrusters.png"}
-    assert (out / "report.html").is_file()
+    # the report of the log plots the samples the run's own report plots
+    here = _page_data((out / "report.html").read_text())["plots"][0]
+    there = _page_data((run / "report.html").read_text())["plots"][0]
+    assert here["t"] == there["t"] and here["x"] == there["x"] and here["exy"] == there["exy"]
 
 
 def test_two_logs_are_overlaid(circle_run, coast_run, tmp_path):
@@ -74,9 +108,9 @@ def test_two_logs_are_overlaid(circle_run, coast_run, tmp_path):
         (coast_run / "metrics.json").read_text())
     figs = {p.name for p in (out / "figures").iterdir()}
     assert {"compare_ground_track.png", "compare_errors.png"} <= figs
-    page = (out / "report.html").read_text()
-    data = json.loads(page.split('id="flatfloor-data">', 1)[1].split("</script>", 1)[0])
+    data = _page_data((out / "report.html").read_text())
     assert [r["label"] for r in data["runs"]] == ["circle", "coast"]
+    assert len(data["plots"]) == 2  # both runs in every plot
 
 
 def test_report_of_a_recording_with_standard_types(tmp_path):
@@ -305,9 +339,29 @@ def test_report_renders_in_chromium_and_the_replay_plays(circle_run, tmp_path):
     browser = Chromium(tmp_path / "profile")
     try:
         browser.open_page((circle_run / "report.html").as_uri(), 1400, 1000)
-        assert browser.evaluate("document.querySelectorAll('figure img').length") >= 5
-        assert browser.evaluate(
-            "Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
+        assert browser.evaluate("window.flatfloorPlots.names()") == [
+            "floor_wheel", "ground_track", "coordinates", "velocities", "wheel", "errors",
+            "thrusters"]
+        assert browser.evaluate(  # every plot drew its samples on its canvas
+            "window.flatfloorPlots.all.every(p => p.drawnPoints > 100 && p.canvas.height > 100)")
+        # zoom: a drag across the coordinates zooms every time plot to that span; a
+        # double-click shows the whole run again
+        full = browser.evaluate("window.flatfloorPlots.get('coordinates').xrange()")
+        assert full == pytest.approx([0.0, 60.0], abs=0.2)
+        browser.evaluate(
+            "(() => { const c = window.flatfloorPlots.get('coordinates').canvas;"
+            " c.scrollIntoView(); const r = c.getBoundingClientRect();"
+            " const at = (type, f, tgt) => (tgt || c).dispatchEvent(new MouseEvent(type,"
+            " {bubbles: true, button: 0, clientX: r.left + 64 + f * (r.width - 78),"
+            " clientY: r.top + 60}));"
+            " at('mousedown', 0.25); at('mousemove', 0.5); at('mouseup', 0.5, window); })()")
+        zoomed = browser.evaluate("window.flatfloorPlots.get('coordinates').xrange()")
+        assert zoomed == pytest.approx([15.0, 30.0], abs=0.5)
+        assert browser.evaluate("window.flatfloorPlots.get('velocities').xrange()") == zoomed
+        assert browser.evaluate("window.flatfloorPlots.get('ground_track').xrange()") != zoomed
+        browser.evaluate("window.flatfloorPlots.get('errors').canvas.dispatchEvent("
+                         "new MouseEvent('dblclick', {bubbles: true}))")
+        assert browser.evaluate("window.flatfloorPlots.get('coordinates').xrange()") == full
         t0 = browser.evaluate("document.getElementById('time').textContent")
         assert t0.startswith("t = 0.0 s")
         browser.evaluate("document.getElementById('play').click()")

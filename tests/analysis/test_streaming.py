@@ -172,7 +172,7 @@ def test_long_run_thinned_in_memory_complete_on_disk(tmp_path, monkeypatch) -> N
     assert main([*args, "--out", str(tmp_path / "whole")]) == 0
     monkeypatch.setattr(recorder, "KEEP_SAMPLES", 64)
     monkeypatch.setattr(recorder, "BLOCK_SAMPLES", 100)
-    assert main([*args, "--out", str(tmp_path / "thin")]) == 0
+    assert main([*args, "--figures", "--out", str(tmp_path / "thin")]) == 0
     whole, thin = tmp_path / "whole", tmp_path / "thin"
     assert (thin / "timeseries.csv").read_bytes() == (whole / "timeseries.csv").read_bytes()
     assert len(read_timeseries(thin / "timeseries.csv")["t"]) == 601

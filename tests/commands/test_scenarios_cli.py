@@ -23,7 +23,7 @@ FIGURES = {"ground_track.png", "coordinates.png", "velocities.png", "wheel.png",
 )
 def test_scenario_runs_tracks_and_writes_outputs(tmp_path, scenario, args, planned):
     out = tmp_path / scenario
-    assert main(["run", scenario, "--out", str(out), "--seed", "1", *args]) == 0
+    assert main(["run", scenario, "--out", str(out), "--seed", "1", "--figures", *args]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["duration_s"] == pytest.approx(planned)
     # the tracker follows the plan: centimetre-level errors, a few degrees at most

@@ -30,7 +30,8 @@ def test_every_module_is_one_scenario_named_after_it() -> None:
         sc = registry.get(name)
         assert sc.name == name and sc.summary
         assert isinstance(sc, TrackingScenario | FreeScenario)
-    assert set(registry.tracking_names()) == {"circle", "line", "semicircle"}
+    assert set(registry.tracking_names()) == {"circle", "line", "semicircle", "mission",
+                                              "track"}
 
 
 def test_unknown_scenario_names_the_choices() -> None:

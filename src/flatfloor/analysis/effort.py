@@ -19,9 +19,14 @@ neighbouring samples (one-sided at the ends of the run): the reference is what t
 (``/controller/reference``), so ``flatfloor report LOG.mcap`` rebuilds the same value from the
 log. Samples without a finite truth or reference add nothing.
 
-The LPs are solved by HiGHS (:func:`scipy.optimize.linprog`), all the samples of a fixed chunk
-of :data:`~flatfloor.analysis.metrics.CHUNK_ROWS` at once: the chunk's LP is block-diagonal,
-one block per sample, so its optimum is every sample's optimum (the blocks share nothing), at
+Most samples' LPs are solved exactly without a solver (:func:`certified_pairs`): with two
+equality rows and a unit cost per newton, an optimum uses two thrusters whose directions
+bound the demand's direction, and a pair is optimal for every demand in its cone (within the
+thrusters' bounds) when the dual vector y of the pair (y·d_i = 1 on both) has y·d_k ≤ 1 for
+every thruster k — a certificate that depends on the geometry only. The rest (a demand
+beyond a pair's bounds, or out of reach) go to HiGHS (:func:`scipy.optimize.linprog`), all
+the samples of a fixed chunk of :data:`~flatfloor.analysis.metrics.CHUNK_ROWS` at once: the
+chunk's LP is block-diagonal, one block per sample, so its optimum is every sample's optimum (the blocks share nothing), at
 a twelfth of the time of one ``linprog`` call per sample. A demand the thrusters cannot meet
 is met as closely as they can: each block has slack variables on its two equality rows at a
 cost of :data:`SLACK_COST` per newton, and only the thrust is counted, so the value stays a
@@ -34,9 +39,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 
 from flatfloor.config import Config
 from flatfloor.sim.floor import FloorMap, load_floor
@@ -189,6 +192,58 @@ class FloorLoad:
                          self.momentum_limit)
 
 
+def certified_pairs(directions: Array) -> tuple[NDArray[np.intp], NDArray[np.intp], Array]:
+    """The thruster pairs (i, j) that are optimal for every demand in their cone (see the
+    module): their indices (P,), (P,) and the inverse of [d_i d_j] per pair, shape (P, 2, 2)."""
+    d = np.asarray(directions, dtype=float)
+    ii, jj, inv = [], [], []
+    for i in range(len(d)):
+        for j in range(i + 1, len(d)):
+            m = np.column_stack((d[i], d[j]))  # [d_i d_j] (2, 2)
+            det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+            if abs(det) < 1e-9:
+                continue  # parallel: a pair of one direction is never a vertex
+            y = np.linalg.solve(m.T, np.ones(2))  # y·d_i = y·d_j = 1
+            if np.all(d @ y <= 1.0 + 1e-12):
+                ii.append(i)
+                jj.append(j)
+                inv.append(np.linalg.inv(m))
+    return (np.array(ii, dtype=np.intp), np.array(jj, dtype=np.intp),
+            np.array(inv).reshape(-1, 2, 2))
+
+
+def _least_thrust_by_pairs(directions: Array, forces: Array, demand: Array
+                           ) -> tuple[Array, NDArray[np.bool_]]:
+    """:func:`least_thrust` where a certified pair meets the demand within its bounds:
+    the values (k,) and which rows were solved (k,). Thrusters of one direction are one
+    (their thrusts added): at a cost of one per newton they are interchangeable."""
+    merged: list[Array] = []
+    capacity: list[float] = []
+    for d, f in zip(np.asarray(directions, dtype=float), np.asarray(forces, dtype=float),
+                    strict=True):
+        for m, dm in enumerate(merged):
+            if abs(d[0] * dm[1] - d[1] * dm[0]) < 1e-12 and d @ dm > 0:
+                capacity[m] += f
+                break
+        else:
+            merged.append(d)
+            capacity.append(float(f))
+    directions, forces = np.array(merged), np.array(capacity)
+    ii, jj, inv = certified_pairs(directions)
+    k = len(demand)
+    if len(ii) == 0:
+        return np.zeros(k), np.zeros(k, dtype=bool)
+    coef = np.einsum("pab,kb->kpa", inv, demand)  # (k, P, 2): f_i, f_j of each pair
+    fmax = np.stack((np.asarray(forces, dtype=float)[ii], np.asarray(forces, dtype=float)[jj]),
+                    axis=1)  # (P, 2)
+    tol = 1e-9 * (1.0 + np.abs(demand).max(axis=1))[:, None, None]
+    ok = np.all((coef >= -tol) & (coef <= fmax[None] + tol), axis=2)  # (k, P)
+    total = np.where(ok, np.clip(coef, 0.0, None).sum(axis=2), np.inf)
+    best = total.min(axis=1) if total.shape[1] else np.full(k, np.inf)
+    solved = np.isfinite(best)
+    return np.where(solved, best, 0.0), solved
+
+
 def least_thrust(directions: Array, forces: Array, demand: Array) -> Array:
     """The least total thrust [N] that gives each body-frame force of ``demand``.
 
@@ -200,16 +255,21 @@ def least_thrust(directions: Array, forces: Array, demand: Array) -> Array:
 
     Returns
     -------
-    ndarray, shape (k,) — ``min Σ_i f_i`` subject to ``D f = demand_j`` per row, by HiGHS on
-    one block-diagonal LP (see the module); a demand out of reach gets the thrust of the
-    closest force in reach (L1).
+    ndarray, shape (k,) — ``min Σ_i f_i`` subject to ``D f = demand_j`` per row: by a
+    certified pair of thrusters where one meets the demand, else by HiGHS on one
+    block-diagonal LP (see the module); a demand out of reach gets the thrust of the closest
+    force in reach (L1).
     """
     demand = np.asarray(demand, dtype=float).reshape(-1, 2)
-    k, n = len(demand), len(forces)
-    out = np.zeros(k)
-    nz = np.flatnonzero(np.any(demand != 0.0, axis=1))  # a zero demand needs no thrust
+    n = len(forces)
+    out, solved = _least_thrust_by_pairs(directions, forces, demand)
+    solved |= ~np.any(demand != 0.0, axis=1)  # a zero demand needs no thrust
+    nz = np.flatnonzero(~solved)
     if len(nz) == 0:
         return out
+    import scipy.sparse  # here: a run without a plan never pays for the import
+    from scipy.optimize import linprog
+
     m = len(nz)
     nv = n + 4  # per block: f_0 … f_{n−1}, then slacks +x, −x, +y, −y
     block = np.zeros((2, nv))

@@ -21,7 +21,7 @@ import threading
 from pathlib import Path
 
 from flatfloor.analysis.effort import FloorLoad
-from flatfloor.analysis.figures import figure_names, save_figures
+from flatfloor.analysis.figures import FigureLabel, figure_names, save_figures
 from flatfloor.analysis.result import SimResult
 
 SPLIT = (("coordinates", "wheel", "thrusters"), ("ground_track", "velocities", "errors",
@@ -134,8 +134,9 @@ class FigureWorker:
              load: FloorLoad | None = None) -> list[Path]:
         """Draw the figures of ``result`` (and ``load``) into ``out_dir`` as
         :func:`save_figures` does; return their paths."""
+        label = FigureLabel.of_meta(result.meta)  # of the meta, only what the figures need
         samples = SimResult(result.t, result.x, result.x_ref, result.x_est, result.y,
-                            result.u)  # without meta: the figures do not need it
+                            result.u, {FigureLabel.META_KEY: label} if label else {})
         paths: list[Path] | None = None
         try:
             if self._job_fd is None or self._reply_fd is None:

@@ -65,7 +65,8 @@ class MetricsAccumulator:
     Parameters
     ----------
     t_end : errors count the samples with t ≤ ``t_end`` [s] (the planned duration) that
-        have a reference; None: every sample with a reference
+        have a reference and a pose; None: every sample with both (a recording's rows
+        before its first motion-capture pose have no pose)
     bound : the model of the least thrust (:class:`~flatfloor.analysis.effort.EffortModel`)
         that gives ``impulse_lower_bound_Ns`` over every sample; None: that metric and
         ``impulse_ratio`` are null (free motion, or a log without a plan)
@@ -101,6 +102,8 @@ class MetricsAccumulator:
             self.bound.add(block.t, block.x, block.x_ref)
 
         sel = np.all(np.isfinite(block.x_ref[:, :3]), axis=1)
+        # a recording's rows before its first motion-capture pose have none: not counted
+        sel &= ~np.isnan(block.x[:, :3]).any(axis=1)
         if self.t_end is not None:
             sel &= block.t <= self.t_end + 1e-9
         d = block.x[sel, :3] - block.x_ref[sel, :3]

@@ -1,6 +1,8 @@
 """Campaign figures (matplotlib, Agg): histograms of the metrics and scatter plots of the
-errors against each dispersed parameter. The ``plot_*`` functions only draw onto axes;
-:func:`save_campaign_figures` writes the PNGs (each to a temporary name, then renamed)."""
+errors against each dispersed parameter, each axis on its data (a success bound far off is
+noted above the axes rather than stretching the axis to it). The ``plot_*`` functions only
+draw onto axes; :func:`save_campaign_figures` writes the PNGs (each to a temporary name, then
+renamed)."""
 
 from __future__ import annotations
 
@@ -56,17 +58,66 @@ def _axes(ax: Axes | None) -> Axes:
     return Figure(figsize=(5, 3.5)).add_subplot()
 
 
-def _bounds(ax: Axes, criteria: Sequence[Criterion], metric: str, vertical: bool) -> None:
+BOUND_NEAR = 0.25
+"""A criterion's bound is drawn as a line, the axis stretched to it, when it lies within the
+data's range or at most this fraction of that range beyond it; a bound farther off is noted
+at the axis's edge instead, so the data keep the axis (:func:`plot_histogram`)."""
+
+
+def _data_span(v: np.ndarray) -> tuple[float, float]:
+    """The axis span of the finite values ``v``, with a 5 % margin (a constant: ±5 % of it,
+    or ±0.5 around 0, as matplotlib bins one value)."""
+    lo, hi = float(np.min(v)), float(np.max(v))
+    pad = 0.05 * (hi - lo) if hi > lo else 0.05 * abs(hi) if hi else 0.5
+    return lo - pad, hi + pad
+
+
+def _ticks(ax: Axes, vertical: bool) -> None:
+    """At most five ticks on the data's axis, small and large values with a ×10ⁿ offset, so
+    that a narrow span's labels do not overlap."""
+    from matplotlib.ticker import MaxNLocator  # only when drawing
+
+    axis = ax.xaxis if vertical else ax.yaxis
+    axis.set_major_locator(MaxNLocator(nbins=5))
+    ax.ticklabel_format(axis="x" if vertical else "y", style="sci", scilimits=(-2, 4),
+                        useOffset=False)
+
+
+def _bounds(ax: Axes, criteria: Sequence[Criterion], metric: str, vertical: bool,
+            span: tuple[float, float] | None = None) -> None:
+    """The bounds of the criteria on ``metric``: lines across the axis (x if ``vertical``,
+    else y) when near the data's ``span`` (:data:`BOUND_NEAR`), the axis then reaching them;
+    noted above the axes with an arrow to where they lie when farther. ``span`` None: lines,
+    the axis left to matplotlib."""
+    lo, hi = span if span is not None else (-math.inf, math.inf)
+    reach = BOUND_NEAR * (hi - lo)
+    far: list[str] = []
     for c in criteria:
-        if c.metric == metric:
+        if c.metric != metric:
+            continue
+        text = f"{c.op} {c.bound:g}"
+        if lo - reach <= c.bound <= hi + reach:
             line = ax.axvline if vertical else ax.axhline
-            line(c.bound, color="tab:red", ls="--", lw=1, label=f"{c.op} {c.bound:g}")
+            line(c.bound, color="tab:red", ls="--", lw=1, label=text)
+            lo, hi = min(lo, c.bound), max(hi, c.bound)
+        else:
+            far.append(f"{text} {'→' if c.bound > hi else '←'}" if vertical else
+                       f"{text} {'↑' if c.bound > hi else '↓'}")
+    if span is not None:
+        pad = 0.03 * (hi - lo)
+        (ax.set_xlim if vertical else ax.set_ylim)(lo - pad, hi + pad)
+        _ticks(ax, vertical)
+    if far:  # above the axes, clear of the bars, the points and the legend
+        ax.set_title("bound off the axis: " + ", ".join(far), loc="right", fontsize=7,
+                     color="tab:red")
 
 
 def plot_histogram(values: np.ndarray, metric: str, ax: Axes | None = None,
                    criteria: Sequence[Criterion] = ()) -> Axes:
     """Histogram of one metric over the runs (NaN values left out), with its mean, p95 and
-    the bounds of the criteria on it."""
+    the bounds of the criteria on it. The axis spans the data: a bound within reach of them
+    is drawn as a line and the axis reaches it, a farther one is noted at the edge (see
+    :data:`BOUND_NEAR`)."""
     ax = _axes(ax)
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
@@ -79,7 +130,7 @@ def plot_histogram(values: np.ndarray, metric: str, ax: Axes | None = None,
     ax.hist(v, bins=bins, color="tab:blue", alpha=0.8)
     ax.axvline(float(np.mean(v)), color="k", lw=1, label="mean")
     ax.axvline(float(np.percentile(v, 95)), color="k", ls=":", lw=1, label="p95")
-    _bounds(ax, criteria, metric, vertical=True)
+    _bounds(ax, criteria, metric, vertical=True, span=_data_span(v))
     ax.legend(fontsize=7, loc="upper right")
     return ax
 
@@ -109,7 +160,9 @@ def plot_scatter(x: Sequence[Any], y: np.ndarray, success: Sequence[bool], colum
         ax.scatter(xs[ok], y[ok], s=12, color="tab:blue", label="success")
     if np.any(~ok):
         ax.scatter(xs[~ok], y[~ok], s=14, color="tab:red", marker="x", label="failure")
-    _bounds(ax, criteria, metric, vertical=False)
+    finite = y[np.isfinite(y)]
+    _bounds(ax, criteria, metric, vertical=False,
+            span=_data_span(finite) if finite.size else None)
     ax.set_xlabel(column)
     ax.set_ylabel(_LABELS.get(metric, metric))
     if ax.get_legend_handles_labels()[0]:

@@ -3,8 +3,15 @@
 Against external topics (the real platform's motion capture and thruster driver, or a ROS 2
 system through ``zenoh-bridge-ros2dds``) the node runs on the wall clock at its rate: each
 period it steps with the latest message of each input topic and publishes its outputs
-(stamps: wall-clock epoch, node time 0 at ``--start-time``). With ``--lockstep`` it is one
-process of ``flatfloor run --runtime zenoh`` and steps when the simulator says so.
+(stamps: wall-clock epoch, node time 0 at --start-time). It joins the Zenoh router at
+--connect (default tcp/127.0.0.1:7447); if nothing listens there, the node starts the router
+itself, on 127.0.0.1 only, and the nodes started after it join it (it goes when that node
+stops). The simulator with --out DIR records the run there: log.mcap, timeseries.csv,
+metrics.json, events.json.
+
+``flatfloor run --runtime zenoh`` starts its processes with the hidden options ``--lockstep``
+(the node steps when the simulator says so), ``--run-dir`` and ``--stream``; they are not
+for use by hand, and neither the usage nor the help lists them.
 """
 
 from __future__ import annotations
@@ -66,7 +73,13 @@ def add_node_parser(sub: Any, common: Any) -> None:
                    help="wall-clock time of node time 0 [s since the epoch] (default: now); "
                    "give the controller and the planner the same to share the plan's clock")
     p.add_argument("--report", metavar="FILE.json",
-                   help="write what the node saw (rejected messages, deadline misses) here")
+                   help="write what the node saw (rejected messages, deadline misses; the "
+                   "planner: its planning time and the requests it answered) here")
+    p.add_argument("--out", metavar="DIR",
+                   help="simulator: record the run into DIR (log.mcap, timeseries.csv, "
+                   "metrics.json, events.json), built whole when the node stops")
+    p.add_argument("--overwrite", action="store_true",
+                   help="with --out: replace an earlier result in DIR")
     p.add_argument("--lockstep", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--run-dir", help=argparse.SUPPRESS)
     p.add_argument("--stream", action="store_true", help=argparse.SUPPRESS)
@@ -120,10 +133,44 @@ def check_report_file(text: str) -> Path:
     return path
 
 
-def run_node(args: argparse.Namespace) -> int:
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _open(args: argparse.Namespace, role: str) -> Any:
+    """The node's Zenoh session: a client of the router at its one ``--connect`` endpoint
+    (default :data:`DEFAULT_CONNECT`), that router started here if none listens on that
+    loopback endpoint; a peer with ``--listen``; the supervisor's client with
+    ``--lockstep``."""
+    from flatfloor.runtime.zenoh_transport import join_or_host_router, open_session
+
+    connect = tuple(args.connect) or (() if args.listen else (DEFAULT_CONNECT,))
+    if args.lockstep or args.listen or len(connect) != 1:
+        mode = "client" if args.lockstep or not args.listen else "peer"
+        return open_session(mode, listen=tuple(args.listen), connect=connect)
+    session, hosting = join_or_host_router(connect[0])
+    if hosting:
+        _say(f"{role}: no router on {connect[0]}; started one there (127.0.0.1 only, "
+             "scouting off); it stops with this node")
+    return session
+
+
+def _summary(role: str, report: dict[str, Any]) -> str:
     from flatfloor.running import zenoh_node as pn
+
+    if role == "planner":
+        return (f"planner: planned {report['knots']} knots over {report['plan_span_s']:.1f} s "
+                f"in {report['plan_time_s']:.2f} s; answered {report['requests_answered']} "
+                "trajectory requests")
+    deadlines = pn.summarize_deadlines(report["deadlines"])
+    rejected = {t: s["rejected"] for t, s in report["topics"].items() if s["rejected"]}
+    return (f"{role}: deadline misses {deadlines}; rejected messages "
+            f"{json.dumps(rejected) if rejected else 'none'}")
+
+
+def run_node(args: argparse.Namespace) -> int:
+    """``flatfloor node ROLE``: check every option, then run the node (see the module)."""
     from flatfloor.running.description import describe
-    from flatfloor.runtime.zenoh_transport import open_session
 
     overrides = list(args.set or [])
     if args.floor is not None:
@@ -147,22 +194,43 @@ def run_node(args: argparse.Namespace) -> int:
     if args.lockstep and not (args.connect and args.run_dir):
         raise ConfigError("--lockstep: needs --connect and --run-dir (it is started by "
                           "flatfloor run --runtime zenoh)")
-    setup = describe(args.scenario, cfg, check_roles=False)
+    if args.out is not None and (args.role != "simulator" or args.lockstep):
+        raise ConfigError(f"--out: only the simulator records a run (it holds the truth and "
+                          f"logs every topic it sees), not the {args.role}")
+    if args.overwrite and args.out is None:
+        raise ConfigError("--overwrite: only with --out DIR")
+    setup = describe(args.scenario, cfg, check_roles=False, config_files=args.config or ())
     if args.role in ("observer", "controller", "modulator"):
         assert setup.roles is not None
         setup.roles.cls(args.role)  # its implementation only: a one-line error if it is bad
+    if args.out is not None:
+        from flatfloor.io.folder import OutputFolder
+
+        with OutputFolder(args.out, "node simulator", overwrite=args.overwrite) as folder:
+            status = _serve(args, setup, initial, report_file, folder.building)
+            folder.commit()
+        _say(f"simulator: recorded the run in {args.out}/ (log.mcap, timeseries.csv, "
+             "metrics.json, events.json)")
+        return status
+    return _serve(args, setup, initial, report_file, None)
+
+
+def _serve(args: argparse.Namespace, setup: Any, initial: list[float] | None,
+           report_file: Path | None, record_dir: Path | None) -> int:
+    """Run the node of ``args.role`` until its end; print and write its report."""
+    from flatfloor.running import zenoh_node as pn
+
     pn.install_stop_handlers(watch_parent=args.lockstep)
-    connect = tuple(args.connect) or (() if args.listen else (DEFAULT_CONNECT,))
-    mode = "client" if args.lockstep or not args.listen else "peer"
-    session = open_session(mode, listen=tuple(args.listen), connect=connect)
+    session = _open(args, args.role)
     ns = args.namespace
     report: dict[str, Any] | None = None
     status = 0
     try:
         if args.role == "planner":
             try:
-                pn.serve_planner(setup, session, ns)
-            except (pn.Stop, KeyboardInterrupt):
+                report = pn.serve_planner(setup, session, ns,
+                                          duration_s=None if args.lockstep else args.duration)
+            except (pn.Stop, KeyboardInterrupt):  # stopped while planning
                 pass
         elif args.role == "simulator":
             if args.lockstep:
@@ -172,6 +240,7 @@ def run_node(args: argparse.Namespace) -> int:
                 report = pn.run_simulator_wallclock(
                     setup, session, namespace=ns, initial_state=initial,
                     duration_s=args.duration, stamp_offset_ns=pn.epoch_offset(args.start_time),
+                    record_dir=record_dir,
                 )
         else:
             try:
@@ -185,10 +254,7 @@ def run_node(args: argparse.Namespace) -> int:
     finally:
         session.close()
     if report is not None and not args.lockstep:
-        deadlines = pn.summarize_deadlines(report["deadlines"])
-        rejected = {t: s["rejected"] for t, s in report["topics"].items() if s["rejected"]}
-        print(f"{args.role}: deadline misses {deadlines}; rejected messages "
-              f"{json.dumps(rejected) if rejected else 'none'}", file=sys.stderr)
+        _say(_summary(args.role, report))
         if report_file is not None:
             from flatfloor.atomic import atomic_write_text
 

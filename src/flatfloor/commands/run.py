@@ -2,7 +2,9 @@
 
 Outputs (docs/design.md §7): ``metrics.json``, ``timeseries.csv``, ``events.json``, ``log.mcap``
 (every topic, ROS 2 encoding; written as the run goes, as ``log.partial.mcap`` until the run
-is complete), ``figures/*.png`` and ``report.html``. ``--live`` streams the run to Foxglove.
+is complete) and ``report.html`` (its plots drawn in the browser); with ``--figures`` also
+``figures/*.png`` (matplotlib; ``flatfloor figures LOG.mcap`` draws them later, in any
+format). ``--live`` streams the run to Foxglove.
 On a terminal a progress bar shows on runs longer than a second (stderr; ``--quiet`` turns it
 and the summary table off).
 
@@ -26,7 +28,11 @@ PROGRESS_AFTER_S = 1.0
 
 
 def add_run_output_options(p: argparse.ArgumentParser) -> None:
-    """The options of ``flatfloor run`` about what it shows: ``--live``, ``--quiet``."""
+    """The options of ``flatfloor run`` about what it shows and writes: ``--figures``,
+    ``--live``, ``--quiet``."""
+    p.add_argument("--figures", action="store_true",
+                   help="also draw figures/*.png with matplotlib (the report draws its plots "
+                        "in the browser without them; later: flatfloor figures LOG.mcap)")
     p.add_argument("--live", action="store_true",
                    help="stream the run to Foxglove (ws://127.0.0.1:PORT), paced to "
                         "--live-speed × real time (needs the 'live' extra)")
@@ -106,7 +112,8 @@ def print_summary(scenario: str, cfg: Config, metrics: dict[str, Any], out: Path
             ("e_theta_deg", "e_θ [°]", 1), ("max_e_xy_m", "max e_xy [cm]", 100),
             ("firings_per_s", "firings [1/s]", 1), ("impulse_Ns", "impulse [N s]", 1),
             ("impulse_ratio", "impulse / least impulse", 1),
-            ("valve_open_s", "valve-open time [s]", 1),
+            ("valve_open_s", "valve-open time [s]", 1), ("gas_used_kg", "gas used [g]", 1000),
+            ("endurance_s", "endurance at this use [s]", 1),
             ("wheel_saturated_s", "wheel saturated [s]", 1), ("duration_s", "duration [s]", 1),
             ("wall_time_s", "wall time [s]", 1), ("plan_time_s", "planning time [s]", 1))
     for key, label, scale in rows:
@@ -145,7 +152,31 @@ def run_overrides(args: argparse.Namespace) -> list[str]:
         overrides.append(f"sim.runtime.type={args.runtime}")
     if getattr(args, "realtime", False):
         overrides.append("sim.runtime.realtime=true")
-    return overrides
+    return overrides + scenario_file_overrides(args)
+
+
+def scenario_file_overrides(args: argparse.Namespace) -> list[str]:
+    """``run mission FILE.yaml`` → ``scenario.mission_file``, ``run track --trajectory FILE``
+    → ``scenario.trajectory_file`` (the path as given, quoted so YAML keeps it text); a file
+    given to another scenario is a one-line error."""
+    import json
+
+    from flatfloor.errors import FlatfloorError
+    from flatfloor.paths import check_path
+
+    out = []
+    for attr, scenario, key, what in (
+        ("mission_file", "mission", "scenario.mission_file", "FILE.yaml"),
+        ("trajectory", "track", "scenario.trajectory_file", "--trajectory"),
+    ):
+        path = getattr(args, attr, None)
+        if path is None:
+            continue
+        if args.scenario != scenario:
+            raise FlatfloorError(f"{what}: only flatfloor run {scenario} takes it, not "
+                                 f"{args.scenario}")
+        out.append(f"{key}={json.dumps(str(check_path(path, what)))}")
+    return out
 
 
 def run_run(args: argparse.Namespace) -> int:
@@ -159,7 +190,7 @@ def run_run(args: argparse.Namespace) -> int:
 
     out = check_path(args.out, "--out") if args.out else default_out(args.scenario)
     cfg = load_config(args.config or [], run_overrides(args))
-    desc = describe(args.scenario, cfg)
+    desc = describe(args.scenario, cfg, config_files=args.config or ())
     floor = load_floor(cfg.floor)
     quiet = bool(getattr(args, "quiet", False))
     progress = Progress(desc.duration_s, args.scenario,
@@ -180,7 +211,8 @@ def run_run(args: argparse.Namespace) -> int:
             print(f"live view: {live.url} (Foxglove: Open connection → Foxglove WebSocket; "
                   "layout configs/foxglove_layout.json)", file=sys.stderr)
         # the figures' process: it imports matplotlib while the run goes (None: in-process)
-        figure_worker = FigureWorker.start()
+        figures = bool(getattr(args, "figures", False))
+        figure_worker = FigureWorker.start() if figures else None
         try:
             run = record(desc, folder.building, floor=floor,
                          sinks=[live] if live is not None else [],
@@ -191,10 +223,10 @@ def run_run(args: argparse.Namespace) -> int:
             if live is not None:
                 live.close()
         write_views(run, folder.building, figure_worker, label=folder.path.name,
-                    source=out / LOG_NAME)
+                    source=out / LOG_NAME, figures=figures)
         folder.commit()
-    written = ["metrics.json", "timeseries.csv", "events.json", LOG_NAME, "figures/*.png",
-               "report.html"]
+    written = ["metrics.json", "timeseries.csv", "events.json", LOG_NAME,
+               *(["figures/*.png"] if figures else []), "report.html"]
     if quiet:
         return 0
     print_summary(args.scenario, cfg, run.outcome.metrics, out, written)

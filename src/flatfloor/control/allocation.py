@@ -36,7 +36,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import linprog
 
 from flatfloor.model.platform import Platform
 
@@ -174,6 +173,8 @@ class Allocator:
         return self.solve(u).u
 
     def _solve_lp(self, w: Array) -> tuple[Array, float]:
+        from scipy.optimize import linprog  # here: a run that never solves one never imports it
+
         n, wm, fmax = self.n, self.wrench, self.forces
         bounds = list(zip(np.zeros(n), fmax, strict=True))
         if not np.any(w):

@@ -99,7 +99,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import chi2
+from scipy.special import chdtri  # chi2.isf of scipy.stats, without its import time
 
 from flatfloor.config import KalmanConfig, ObserverBase, SensorsConfig, builtin_settings
 from flatfloor.messages.types import MocapPose, WheelEncoder
@@ -356,7 +356,7 @@ class KalmanFilter:
         self.cfg = cfg
         self.nu = platform.nu
         self._r = measurement_covariance(sensors_cfg)
-        self._gate = float(chi2.isf(cfg.gate_probability, NX))
+        self._gate = float(chdtri(NX, cfg.gate_probability))  # the χ²(NX) quantile
         self._history = max(cfg.history, self.period_s)
         # constant kinematic part of eq. (1): ∂ẋ/∂x with no force applied
         self._a0 = jacobians(np.zeros(NX), np.zeros(self.nu), platform)[0]

@@ -26,17 +26,12 @@ methods (the :class:`Controller`, :class:`Observer` and :class:`Modulator` proto
 be built from the role's arguments. It is built by its classmethod ``from_config(...)`` when
 it has one, else by calling the class with the same arguments:
 
-=========== ============================================== =====================================
-role        built from                                     methods
-=========== ============================================== =====================================
-controller  ``(trajectory, platform, cfg, period_s)``      ``step(t, x_hat) -> u``
-            once per planned trajectory
-observer    ``(platform, period_s, sensors_cfg, cfg)``     ``reset(x0, P0, t0)``,
-                                                           ``step(t, y, y_time, u_sent) -> x_hat``,
-                                                           attributes ``x`` and ``P``
-modulator   ``(forces, period_s, cfg)``                    ``reset()``,
-                                                           ``step(t, f_request) -> bool[n]``
-=========== ============================================== =====================================
+- controller, built from ``(trajectory, platform, cfg, period_s)`` once per planned
+  trajectory: ``step(t, x_hat) -> u``;
+- observer, built from ``(platform, period_s, sensors_cfg, cfg)``: ``reset(x0, P0, t0)``,
+  ``step(t, y, y_time, u_sent) -> x_hat``, attributes ``x`` and ``P``;
+- modulator, built from ``(forces, period_s, cfg)``: ``reset()``,
+  ``step(t, f_request) -> bool[n]``.
 
 ``cfg`` is the role's config section, the model of its type
 (:data:`~flatfloor.config.ControllerSection`, :data:`~flatfloor.config.ObserverSection`,

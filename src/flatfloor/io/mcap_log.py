@@ -100,6 +100,12 @@ class Sink(Protocol):
               publish_time_ns: int) -> None: ...
 
 
+LOG_NAME = "log.mcap"
+"""A run's complete log, in its output folder."""
+
+PARTIAL_LOG_NAME = "log.partial.mcap"
+"""A run's log while it is written (and what is left of a run that did not finish)."""
+
 _WHOLE_RECORD = deferred(until_checkpoint=True)
 """A write to the log is never cut in two by Ctrl-C or SIGTERM: they wait for the next
 :func:`~flatfloor.interrupts.checkpoint` (the end of a logged sample, or of the log)."""

@@ -3,7 +3,10 @@
 ``report.html`` is one self-contained file (no network needed to view it): the metrics beside
 the paper's Table 2, an animated replay of the run on the floor's height map (platform
 outline and heading, thruster firings, reference and actual track; play, pause, speed,
-scrub), every figure inlined as PNG, and the configuration used.
+scrub), the run's plots drawn in the browser from its samples (``report_plot.js``, a small
+canvas plotting library of this package: zoom by dragging or with the wheel, double-click to
+reset, values under the cursor), and the configuration used. The PNG figures
+(:func:`~flatfloor.analysis.figures.save_figures`) are separate files, drawn only when asked.
 
 From a log (:func:`run_from_log`) the run is rebuilt as the recorder sampled it: at each
 sample time (the truth's stamps on the controller's period; in a hardware recording without
@@ -32,7 +35,15 @@ from numpy.typing import NDArray
 from PIL import Image
 
 from flatfloor.analysis.effort import EffortModel, FloorLoad
-from flatfloor.analysis.figures import plot_thrusters, save_figures
+from flatfloor.analysis.figures import (
+    FigureLabel,
+    decimation,
+    plot_thrusters,
+    plottable,
+    save_figures,
+    track_errors,
+    valve_labels,
+)
 from flatfloor.analysis.metrics import METRIC_KEYS, compute_metrics
 from flatfloor.analysis.result import SimResult
 from flatfloor.atomic import atomic_write, atomic_write_with
@@ -69,6 +80,14 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 FIGURE_NAMES = ("ground_track", "coordinates", "velocities", "wheel", "thrusters")
+
+PLOTS: tuple[tuple[str, str], ...] = (
+    ("ground_track", "ground track"), ("coordinates", "coordinates"),
+    ("velocities", "velocities"), ("wheel", "reaction wheel"),
+    ("errors", "tracking errors"), ("thrusters", "thruster firings"),
+)
+"""The report's plots (``report_plot.js`` draws each by name), in order, with captions;
+``floor_wheel`` is drawn in its own section."""
 
 PAPER_TABLE2: tuple[dict[str, Any], ...] = (
     {"label": "Simulated circle, flat floor", "group": "simulated circle", "short": "flat floor",
@@ -109,6 +128,8 @@ _ROWS: tuple[tuple[str, str, float, str], ...] = (
 )
 
 MAX_REPLAY_FRAMES = 6000
+MAX_PLOT_POINTS = 4000
+"""Samples a report's plot draws at most per series (every k-th of a longer run)."""
 
 
 class ReportError(FlatfloorError):
@@ -133,7 +154,8 @@ class ReportRun:
 
     result : the sampled run; metrics : the ``metrics.json`` keys; config : the configuration
     as plain data (None if unknown); info : scenario, source, versions, … (strings);
-    geometry : the platform drawn in the replay; figures : name → PNG path (made if empty)
+    geometry : the platform drawn in the replay; figures : name → PNG path of the figures
+    written beside the report (:func:`write_report` draws them if empty and asked to)
     """
 
     label: str
@@ -182,6 +204,18 @@ def _config_model(config: dict[str, Any] | None) -> Any:
         return build_config(raw, "logged config")
     except FlatfloorError:
         return Config()
+
+
+def figure_label(run: ReportRun) -> FigureLabel:
+    """The title line and valve names of a run's figures: its scenario, the config files
+    its command line named (``--config``), its seed, and its platform's valves."""
+    words = run.info.get("command", "").split()
+    files = [w.split("=", 1)[1] if w.startswith("--config=") else words[i + 1]
+             for i, w in enumerate(words)
+             if w.startswith("--config=") or (w == "--config" and i + 1 < len(words))]
+    seed = (run.config or {}).get("seed")
+    return FigureLabel.of_run(run.scenario, files, seed if isinstance(seed, int) else None,
+                              _config_model(run.config).platform.to_platform())
 
 
 def geometry_of(config: dict[str, Any] | None) -> Geometry:
@@ -630,8 +664,83 @@ def _replay_data(run: ReportRun) -> dict[str, Any]:
     }
 
 
-def _png_uri(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+def _numbers(a: Any, digits: int) -> list[float | None]:
+    """``a`` rounded to ``digits`` decimals as JSON numbers (None where not finite)."""
+    a = np.round(np.asarray(a, dtype=float), digits)
+    return [v if math.isfinite(v) else None for v in a.tolist()]
+
+
+def _intervals(t: NDArray[np.float64], on: NDArray[np.bool_], h: float) -> list[list[float]]:
+    """The spans [start, end] [s] where ``on`` holds, each sample standing for ``h`` s."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], on.astype(np.int8), [0]))))
+    return [[round(float(t[a]), 4), round(float(t[b - 1]) + h, 4)]
+            for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _valve_names(run: ReportRun, n: int) -> list[str]:
+    """The valves' names (:func:`~flatfloor.analysis.figures.valve_labels`) of the run's
+    logged platform; ``f0`` … where its thrusters are not the commands' valves."""
+    names = valve_labels(_config_model(run.config).platform.to_platform())
+    return names if len(names) == n else [f"f{i}" for i in range(n)]
+
+
+def plot_data(run: ReportRun, max_points: int = MAX_PLOT_POINTS) -> dict[str, Any]:
+    """What the report's plots draw of ``run`` (``report_plot.js``): its samples (every k-th
+    of at most ``max_points``; values beyond the plottable range as gaps) in SI units, but
+    angles [deg] and errors [cm]; each valve's open spans [s] from every sample; the floor's
+    force [N], torque [N m] and the wheel's momentum [N m s] when the load is known."""
+    r = plottable(run.result)
+    n = len(r.t)
+    k = slice(None, None, decimation(n, max_points))
+    deg = 180.0 / np.pi
+
+    def unwrapped(a: NDArray[np.float64], like: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        a = a.copy()
+        ok = np.isfinite(a)
+        if ok.any():
+            a[ok] = np.unwrap(a[ok])
+            if like is not None and np.isfinite(like).any():
+                first = like[np.isfinite(like)][0]
+                a += 2 * np.pi * np.round((first - a[ok][0]) / (2 * np.pi))
+        return a
+
+    th = unwrapped(r.x[:, 2], None)
+    d = r.x[:, :3] - r.x_ref[:, :3]
+    along, cross = track_errors(r)
+    h = float(np.median(np.diff(r.t))) if n > 1 else 0.1
+    duty = np.nan_to_num(r.u[:, 1:])
+    series: dict[str, Any] = {
+        "t": _numbers(r.t[k], 4),
+        "x": _numbers(r.x[k, 0], 5), "y": _numbers(r.x[k, 1], 5), "th": _numbers(deg * th[k], 3),
+        "rx": _numbers(r.x_ref[k, 0], 5), "ry": _numbers(r.x_ref[k, 1], 5),
+        "rth": _numbers(deg * unwrapped(r.x_ref[:, 2], th)[k], 3),
+        "ex": _numbers(r.x_est[k, 0], 5), "ey": _numbers(r.x_est[k, 1], 5),
+        "eth": _numbers(deg * unwrapped(r.x_est[:, 2], th)[k], 3),
+        "vx": _numbers(r.x[k, 3], 5), "vy": _numbers(r.x[k, 4], 5),
+        "om": _numbers(deg * r.x[k, 5], 4),
+        "rvx": _numbers(r.x_ref[k, 3], 5), "rvy": _numbers(r.x_ref[k, 4], 5),
+        "rom": _numbers(deg * r.x_ref[k, 5], 4),
+        "evx": _numbers(r.x_est[k, 3], 5), "evy": _numbers(r.x_est[k, 4], 5),
+        "eom": _numbers(deg * r.x_est[k, 5], 4),
+        "tau": _numbers(r.u[k, 0], 4),
+        "w": _numbers(r.x[k, 6], 3), "ew": _numbers(r.x_est[k, 6], 3),
+        "mw": _numbers(r.y[k, 6], 3),
+        "exy": _numbers(100 * np.hypot(d[k, 0], d[k, 1]), 4),
+        "along": _numbers(100 * along[k], 4), "cross": _numbers(100 * cross[k], 4),
+        "eth_err": _numbers(deg * np.abs(wrap(d[k, 2])), 4),
+        "valves": [_intervals(r.t, duty[:, i] > 0.0, h) for i in range(duty.shape[1])],
+        "valve_labels": _valve_names(run, duty.shape[1]),
+        "wheel_limit": float(run.geometry.wheel_speed_limit),
+    }
+    load = run.load
+    if load is not None and len(load.t) == n:
+        series["load"] = {
+            "fx": _numbers(load.force[k, 0], 4), "fy": _numbers(load.force[k, 1], 4),
+            "f": _numbers(np.hypot(load.force[k, 0], load.force[k, 1]), 4),
+            "torque": _numbers(load.torque[k], 5), "momentum": _numbers(load.momentum[k], 4),
+            "limit": float(load.momentum_limit),
+        }
+    return series
 
 
 def paper_column(scenario: str, floor_map: str) -> int | None:
@@ -755,7 +864,8 @@ def floor_wheel_html(runs: Sequence[ReportRun]) -> str:
     """The "Floor and wheel" section: what the floor did to each run (its force and torque)
     against what the wheel could hold (its momentum limit), with the least impulse the plan
     needed on this floor (``impulse_lower_bound_Ns``) and the delivered impulse over it; for
-    one run also the ``floor_wheel`` figure. Empty when no run's load is known."""
+    the plot of the floor's force and torque and the wheel's momentum along the runs.
+    Empty when no run's load is known."""
     known = [(i, r) for i, r in enumerate(runs) if r.load is not None]
     if not known:
         return ""
@@ -774,11 +884,8 @@ def floor_wheel_html(runs: Sequence[ReportRun]) -> str:
         body.append(f"<tr><th>{label}</th>{cells}</tr>")
     table = (f'<div class="tablewrap"><table class="metrics"><thead><tr><th></th>{head}'
              f"</tr></thead><tbody>{''.join(body)}</tbody></table></div>")
-    figure = ""
-    path = runs[0].figures.get("floor_wheel") if len(runs) == 1 else None
-    if path is not None and path.is_file():
-        figure = (f'<figure><img alt="floor and wheel" src="{_png_uri(path)}">'
-                  "<figcaption>floor force and torque, wheel momentum</figcaption></figure>")
+    figure = ('<figure class="plot" data-plot="floor_wheel"><figcaption>floor force and '
+              "torque, wheel momentum</figcaption></figure>")
     return ('<section><h2 class="section">Floor and wheel</h2><div class="card">'
             f'<div class="figures">{figure}</div>{table}<p class="note">The floor\'s push '
             "and torque at the truth's pose (each pad down its local slope), and the wheel's "
@@ -789,7 +896,8 @@ def floor_wheel_html(runs: Sequence[ReportRun]) -> str:
 
 
 def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
-    """``report.html`` for one run, or several overlaid (figures must exist)."""
+    """``report.html`` for one run, or several overlaid (their plots drawn in the browser
+    from :func:`plot_data`)."""
     first = runs[0]
     if title is None:
         title = " vs ".join(r.label for r in runs) if len(runs) > 1 else (
@@ -797,21 +905,14 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
     floor = floor_image(first.config, floor=first.floor)
     data = {
         "runs": [_replay_data(r) for r in runs],
+        "plots": [plot_data(r) for r in runs],
         "floor": None if floor is None else {"image": floor[0], "extent": floor[1],
                                              "range_mm": floor[2]},
         "area": list(_config_model(first.config).floor.area),
     }
-    figures = []
-    for run in runs[:1] if len(runs) == 1 else []:
-        for name, path in run.figures.items():
-            if name != "floor_wheel":  # in its own section
-                figures.append((name.replace("_", " "), path))
-    if len(runs) > 1:
-        for name, path in first.figures.items():
-            figures.append((name.replace("compare_", "").replace("_", " "), path))
     fig_html = "".join(
-        f'<figure><img alt="{html.escape(name)}" src="{_png_uri(path)}">'
-        f"<figcaption>{html.escape(name)}</figcaption></figure>" for name, path in figures)
+        f'<figure class="plot" data-plot="{name}"><figcaption>{html.escape(caption)}'
+        "</figcaption></figure>" for name, caption in PLOTS)
     info_rows = []
     for i, run in enumerate(runs):
         keys = ("scenario", "source", "truth", "seed", "flatfloor", "python", "numpy",
@@ -846,6 +947,7 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
         "__MAPLEGEND__": legend,
         "__CSS__": _template("report.css"),
         "__JS__": _template("report.js").replace("</", "<\\/"),
+        "__PLOTJS__": _template("report_plot.js").replace("</", "<\\/"),
         "__DATA__": _json_for_script(data),
     }
     for key, value in subs.items():
@@ -853,24 +955,27 @@ def render_html(runs: Sequence[ReportRun], title: str | None = None) -> str:
     return page
 
 
-def write_report(runs: Sequence[ReportRun], out_dir: str | Path) -> dict[str, Path]:
-    """Write figures (those not made yet), metrics and ``report.html`` into ``out_dir``.
+def write_report(runs: Sequence[ReportRun], out_dir: str | Path, figures: bool = True
+                 ) -> dict[str, Path]:
+    """Write figures (with ``figures``, those not made yet), metrics and ``report.html``
+    into ``out_dir``.
 
     One run: ``figures/*.png``, ``metrics.json``, ``report.html``. Two or more: the figures
     overlay the runs (``figures/compare_*.png``); ``metrics.json`` is the first run's and
-    ``metrics_2.json`` … the others'. Every file is written to a temporary name and renamed.
-    Returns name → path of what was written.
+    ``metrics_2.json`` … the others'. Without ``figures`` no PNG is drawn (and matplotlib
+    is not imported): the report draws its plots in the browser. Every file is written to a
+    temporary name and renamed. Returns name → path of what was written.
     """
     out = Path(out_dir)
     fig_dir = out / "figures"
     written: dict[str, Path] = {}
-    if len(runs) == 1:
+    if figures and len(runs) == 1:
         run = runs[0]
         if not run.figures:
             paths = save_figures(run.result, fig_dir, run.geometry.wheel_speed_limit,
-                                 load=run.load)
+                                 load=run.load, label=figure_label(run))
             run.figures = {p.stem: p for p in paths}
-    else:
+    elif figures:
         runs[0].figures = comparison_figures(runs, fig_dir)
     for name, p in runs[0].figures.items():
         written[f"figures/{name}.png"] = p

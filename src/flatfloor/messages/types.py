@@ -102,7 +102,7 @@ class ReferenceState(Message):
 @message("flatfloor_msgs/ControlRequest", topics.CONTROLLER_REQUEST, {"u": ("1+n",)})
 @dataclass(frozen=True, slots=True)
 class ControlRequest(Message):
-    """Continuous control of the relaxed model u = [τ, f_0 … f_{n-1}] [N m, N …]."""
+    """Continuous control of the relaxed model u = [τ, f_0 … f_{n-1}] in [N m, N …]."""
 
     u: NDArray[np.float64]
 

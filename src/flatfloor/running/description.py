@@ -10,7 +10,9 @@ input once (the start on the floor, the rates, the roles' implementations) and r
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -39,6 +41,7 @@ class RunDescription:
         every sensor (:func:`sensor_periods`), so each sensor samples a fresh truth
     model : the controller's platform model
     roles : the implementation of each role (``controller.type`` …); None for free motion
+    config_files : the YAML files the config was loaded from, in order (the figures' titles)
     """
 
     scenario: Scenario
@@ -50,6 +53,7 @@ class RunDescription:
     plant_period_ns: int
     model: Platform
     roles: RoleClasses | None
+    config_files: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -159,8 +163,8 @@ def check_start_on_floor(cfg: Config, model: Platform) -> None:
         )
 
 
-def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True
-             ) -> RunDescription:
+def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True,
+             config_files: Sequence[str | Path] = ()) -> RunDescription:
     """Describe a run of ``scenario`` with ``cfg``, checking every input once.
 
     With ``check_roles`` the implementation of every role is resolved and checked now (a
@@ -190,4 +194,5 @@ def describe(scenario: str | Scenario, cfg: Config, *, check_roles: bool = True
         plant_period_ns=math.gcd(period, *periods),
         model=model,
         roles=resolve_roles(cfg, check=check_roles) if mission is not None else None,
+        config_files=tuple(str(f) for f in config_files),
     )

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from flatfloor.analysis.effort import EffortModel
+from flatfloor.analysis.figures import FigureLabel
 from flatfloor.analysis.metrics import MetricsAccumulator
 from flatfloor.analysis.recorder import RunStream
 from flatfloor.analysis.result import SimResult
@@ -95,6 +96,8 @@ def run_outcome(
     ``wheel_saturated_s``); ``accumulated``: the metrics accumulated as the run went
     (default: from ``result``, which must then hold every sample)."""
     result.meta.update(scenario=desc.name, seed=desc.cfg.seed, **meta)
+    result.meta[FigureLabel.META_KEY] = FigureLabel.of_run(desc.name, desc.config_files,
+                                                           desc.cfg.seed, desc.model)
     if accumulated is None:
         accumulated = MetricsAccumulator(desc.metrics_span_s, effort_model(desc))
         accumulated.add(result)

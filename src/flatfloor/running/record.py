@@ -2,10 +2,10 @@
 
 :func:`record` writes ``log.mcap`` (every topic, ROS 2 encoding; ``log.partial.mcap`` until
 the run is complete), ``timeseries.csv`` (streamed), ``metrics.json`` and ``events.json``;
-:func:`write_views` adds ``figures/*.png`` and ``report.html``. ``flatfloor run`` does both
-into ``--out``; :func:`flatfloor.run` records into a temporary folder and
-:meth:`flatfloor.api.Run.save` writes the views where it is asked to, so the two give the
-same files.
+:func:`write_views` adds ``report.html`` (its plots drawn in the browser) and, when asked,
+``figures/*.png``. ``flatfloor run`` does both into ``--out``; :func:`flatfloor.run` records
+into a temporary folder and :meth:`flatfloor.api.Run.save` writes the views where it is
+asked to, so the two give the same files.
 
 ``folder`` is the building folder of an :class:`~flatfloor.io.folder.OutputFolder`, which
 decides what becomes of it when a run does not finish: a bad input
@@ -29,7 +29,15 @@ from flatfloor.analysis.figures import save_figures
 from flatfloor.analysis.recorder import KEEP_SAMPLES
 from flatfloor.config import config_to_dict
 from flatfloor.errors import FlatfloorError, Terminated
-from flatfloor.io.mcap_log import McapLog, Sink, TopicLogger, start_metadata, versions
+from flatfloor.io.mcap_log import (
+    LOG_NAME,
+    PARTIAL_LOG_NAME,
+    McapLog,
+    Sink,
+    TopicLogger,
+    start_metadata,
+    versions,
+)
 from flatfloor.io.outputs import TimeseriesWriter, write_json, write_timeseries
 from flatfloor.io.report import ReportRun, geometry_of, write_report
 from flatfloor.running.description import RunDescription
@@ -37,8 +45,6 @@ from flatfloor.running.execute import execute
 from flatfloor.running.outcome import NodeFailure, RunOutcome, run_stream
 from flatfloor.sim.floor import FloorMap, load_floor
 
-LOG_NAME = "log.mcap"
-PARTIAL_LOG_NAME = "log.partial.mcap"
 DATA_FILES = ("metrics.json", "timeseries.csv", "events.json", LOG_NAME)
 """What :func:`record` writes (beside them :func:`write_views` writes figures/ and
 report.html)."""
@@ -181,19 +187,22 @@ def _close(worker: FigureWorker | None) -> None:
 
 
 def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None = None,
-                label: str | None = None, source: Path | None = None) -> list[Path]:
-    """Write ``figures/*.png`` and ``report.html`` of ``run`` into ``out`` (beside the data
-    files, which must be there); return the figures. ``figure_worker``: draw the figures in
-    that process (it is closed here); ``label``: the run's name in the report (default the
-    folder's); ``source``: the log's path the report names (default ``out/log.mcap``)."""
+                label: str | None = None, source: Path | None = None,
+                figures: bool = False) -> list[Path]:
+    """Write ``report.html`` of ``run`` into ``out`` (beside the data files, which must be
+    there) and, with ``figures``, ``figures/*.png``; return the figures written (none
+    without ``figures``). ``figure_worker``: draw the figures in that process (it is closed
+    here); ``label``: the run's name in the report (default the folder's); ``source``: the
+    log's path the report names (default ``out/log.mcap``)."""
     limit = run.desc.cfg.plant.wheel_speed_limit
     result = run.outcome.result
+    paths: list[Path] = []
     try:
         load = FloorLoad.of_run(EffortModel.from_config(run.desc.cfg, run.floor), result.t,
                                 result.x)
-        if figure_worker is not None:
+        if figures and figure_worker is not None:
             paths = figure_worker.save(result, out / "figures", limit, load)
-        else:
+        elif figures:
             paths = save_figures(result, out / "figures", limit, load=load)
     finally:
         _close(figure_worker)
@@ -204,6 +213,6 @@ def write_views(run: RecordedRun, out: Path, figure_worker: FigureWorker | None 
                        run.outcome.metrics, config, info, geometry_of(config),
                        figures={p.stem: p for p in paths}, floor=run.floor, topics=run.topics,
                        load=load)
-    write_report([report], out)
+    write_report([report], out, figures=False)
     run.figures = paths
     return paths

@@ -38,13 +38,23 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from flatfloor.analysis.recorder import EventRecorder, Recorder, event_topics
+from flatfloor.analysis.recorder import KEEP_SAMPLES, EventRecorder, Recorder, event_topics
+from flatfloor.config import config_to_dict
 from flatfloor.control.nodes import message_trajectory, trajectory_message
 from flatfloor.control.trajectory import Trajectory
+from flatfloor.io.mcap_log import (
+    LOG_NAME,
+    PARTIAL_LOG_NAME,
+    McapLog,
+    TopicLogger,
+    start_metadata,
+)
+from flatfloor.io.outputs import TimeseriesWriter, write_json
+from flatfloor.messages.topics import PLANNER_TRAJECTORY
 from flatfloor.messages.types import Message, PlannedTrajectory
 from flatfloor.running.description import RunDescription
 from flatfloor.running.nodes import build_nodes, node_names, simulator_node_names
-from flatfloor.running.outcome import run_events
+from flatfloor.running.outcome import run_events, run_outcome, run_stream
 from flatfloor.running.planning import plan_mission
 from flatfloor.runtime.node import NS_PER_S, Executor, Node
 from flatfloor.runtime.zenoh_transport import (
@@ -131,8 +141,15 @@ def fetch_trajectory(
         time.sleep(0.05)
 
 
-def serve_planner(desc: RunDescription, session: Any, namespace: str) -> None:
-    """Plan the mission, then answer trajectory requests until stopped."""
+PLANNER_POLL_S = 0.01
+"""How often the planner looks for trajectory requests [s] (it answers each at the next)."""
+
+
+def serve_planner(desc: RunDescription, session: Any, namespace: str,
+                  duration_s: float | None = None) -> dict[str, Any]:
+    """Plan the mission, then answer trajectory requests for ``duration_s`` after planning
+    (None: until stopped, by :class:`Stop` or Ctrl-C); return its report: the planning
+    time, the plan's knots and span, and the requests answered."""
     traj, plan_time = plan_mission(desc)
     msg = trajectory_message(0, traj)
     payload = encode_message(msg)
@@ -141,10 +158,24 @@ def serve_planner(desc: RunDescription, session: Any, namespace: str) -> None:
     TopicWriter(session, "/planner/trajectory", PlannedTrajectory, namespace=namespace).publish(
         msg
     )
-    while True:
-        query = service.recv()
-        query.reply(query.key_expr, payload, attachment=meta)
-        query.drop()
+    served = 0
+    end = None if duration_s is None else time.monotonic() + duration_s
+    try:
+        while end is None or time.monotonic() < end:
+            query = service.try_recv()
+            if query is None:
+                time.sleep(PLANNER_POLL_S)
+                continue
+            query.reply(query.key_expr, payload, attachment=meta)
+            query.drop()
+            served += 1
+    except (Stop, KeyboardInterrupt):
+        pass
+    finally:
+        service.undeclare()
+    return {"role": "planner", "plan_time_s": plan_time, "knots": len(msg.t),
+            "plan_span_s": float(msg.t[-1] - msg.t[0]) if len(msg.t) else 0.0,
+            "requests_answered": served, "deadlines": {}, "topics": {}}
 
 
 # ----------------------------------------------------------------------------- control nodes
@@ -420,6 +451,19 @@ def run_simulator_lockstep(
     return status
 
 
+WALLCLOCK_MAX_SAMPLES = 10**9
+"""Samples a recording wall-clock simulator takes at most without ``--duration`` (at 10 Hz
+three years; the samples kept for the report are thinned, the CSV streams)."""
+
+
+class _TopicView:
+    """What :class:`~flatfloor.io.mcap_log.TopicLogger` reads of an executor: the latest
+    message of every topic (here a wall-clock host's)."""
+
+    def __init__(self) -> None:
+        self.topics: dict[str, Message | None] = {}
+
+
 def run_simulator_wallclock(
     desc: RunDescription,
     session: Any,
@@ -428,31 +472,117 @@ def run_simulator_wallclock(
     initial_state: list[float] | None = None,
     duration_s: float | None = None,
     stamp_offset_ns: int = 0,
+    record_dir: Path | None = None,
+    argv: list[str] | None = None,
 ) -> dict[str, Any]:
     """The plant and its sensors on the wall clock, against whatever publishes the commands
-    (a digital twin of the platform for a stack under test)."""
-    traj = None
+    (a digital twin of the platform for a stack under test); return the host's report.
+
+    With ``record_dir`` (an existing, empty folder) it also records the run there as
+    :func:`flatfloor.running.record.record` does: ``log.mcap`` (every message of every topic
+    it sees, each as it arrives: the truth, the sensors, the plan, the estimate, the
+    reference, the commands and the plant's statistics; ``log.partial.mcap`` until the node
+    stops), ``timeseries.csv``, ``metrics.json`` and ``events.json`` (the simulator's own
+    nodes' events), the samples taken at the controller's rate from the latest message of
+    each topic. ``argv``: the command line the log records (default ``sys.argv``)."""
+    traj_msg: PlannedTrajectory | None = None
+    plan_time = 0.0
     if initial_state is None:
-        traj_msg, _ = fetch_trajectory(session, namespace, desc.cfg.sim.runtime.startup_timeout)
+        traj_msg, plan_time = fetch_trajectory(session, namespace,
+                                               desc.cfg.sim.runtime.startup_timeout)
         traj = _start_state(None, traj_msg)
     else:
         traj = _start_state(initial_state, None)
-    local = build_nodes(
-        desc, trajectory=traj, floor=load_floor(desc.cfg.floor),
-        only=tuple(n for n in simulator_node_names(desc) if n != "recorder"),
-    )
-    # the plant steps last, as in the lock-step order
-    host = NodeHost(session, list(local.values()), namespace=namespace, lockstep=False,
+    floor = load_floor(desc.cfg.floor)
+    recording = record_dir is not None
+    names = tuple(n for n in simulator_node_names(desc) if recording or n != "recorder")
+    stream = None
+    if record_dir is not None:
+        csv = record_dir / "timeseries.csv"
+        stream = run_stream(desc, floor, keep=KEEP_SAMPLES,
+                            timeseries=lambda n: TimeseriesWriter(csv, n))
+    local = build_nodes(desc, trajectory=traj, floor=floor, only=names, stream=stream)
+    recorder = local.get("recorder")
+    if isinstance(recorder, Recorder):  # the whole wall-clock run, not the scenario's span
+        period_s = desc.period_ns / NS_PER_S
+        recorder.n_samples = (math.ceil(duration_s / period_s) + 2 if duration_s is not None
+                              else WALLCLOCK_MAX_SAMPLES)
+    nodes = list(local.values())  # in stepping order: the plant last
+    events = None
+    if recording:
+        events = EventRecorder(event_topics(nodes), math.gcd(*(n.period_ns for n in nodes)))
+        nodes.insert(len(nodes) - 1, events)
+    host = NodeHost(session, nodes, namespace=namespace, lockstep=False,
                     n_thrusters=desc.model.n_thrusters, stamp_offset_ns=stamp_offset_ns)
     host.warm_up()
+    log = logger = None
+    view = _TopicView()
+    if record_dir is not None:
+        log = McapLog(record_dir / PARTIAL_LOG_NAME)
+        for name, data in start_metadata(config_to_dict(desc.cfg), desc.name, argv).items():
+            log.add_metadata(name, data)
+        # on the wall clock the nodes' stamps need not fall on one grid: every message is logged
+        logger = TopicLogger([log], desc.period_ns,
+                             every_sample={*host.readers, *host.writers, PLANNER_TRAJECTORY})
+
+    first = [True]
+
+    def on_tick(t_ns: int) -> None:
+        assert logger is not None
+        if first[0] and traj_msg is not None:  # the plan, once, at the start
+            view.topics = {**host.topics, PLANNER_TRAJECTORY: traj_msg}
+        else:
+            view.topics = host.topics
+        first[0] = False
+        logger(t_ns, view)  # type: ignore[arg-type]
+
+    wall0 = time.perf_counter()
+    status = "complete"
     try:
         try:
-            host.serve_wallclock(duration_s)
-        except (Stop, KeyboardInterrupt):
-            pass
-        return host.report()
+            host.serve_wallclock(duration_s, on_tick=on_tick if logger is not None else None)
+        except (Stop, KeyboardInterrupt) as e:
+            status = "complete" if duration_s is None else f"interrupted ({e or 'SIGINT'})"
+        report = host.report()
+    except BaseException as e:  # a fault: the log says so, the folder is kept as DIR.partial
+        if log is not None and stream is not None:
+            log.add_metadata("flatfloor.run", {"status": f"stopped ({type(e).__name__})"})
+            log.close()
+            stream.abort()
+        raise
     finally:
         host.close()
+    if record_dir is not None and log is not None and logger is not None:
+        # what ran is written whatever comes next: a second signal must not cut that short
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        plant = local["plant"]
+        recorder = local["recorder"]
+        assert isinstance(plant, Plant) and isinstance(recorder, Recorder)
+        assert stream is not None and events is not None
+        logger.finish()
+        outcome = run_outcome(
+            desc, recorder.result(), plant.stats, wall_time_s=time.perf_counter() - wall0,
+            plan_time_s=plan_time,
+            trajectory=message_trajectory(traj_msg) if traj_msg is not None else None,
+            accumulated=stream.metrics, events=run_events(events.entries),
+        )
+        stream.close()
+        m = outcome.metrics
+        log.add_metadata("flatfloor.run", {
+            "status": status, "scenario": desc.name, "clock": "wall",
+            "duration_s": repr(m["duration_s"]), "wall_time_s": repr(m["wall_time_s"]),
+            "plan_time_s": repr(m["plan_time_s"]), "sample_period_s": repr(desc.period_s),
+        })
+        log.add_metadata("flatfloor.events",
+                         {"json": json.dumps(outcome.result.meta.get("events", []))})
+        n_logged = sum(c for _, c in log.counts().values())
+        log.close()
+        (record_dir / PARTIAL_LOG_NAME).replace(record_dir / LOG_NAME)
+        write_json(record_dir / "metrics.json", outcome.metrics)
+        write_json(record_dir / "events.json", outcome.result.meta.get("events", []))
+        report["recorded"] = {"samples": len(outcome.result.t), "log_messages": n_logged}
+    return report
 
 
 def summarize_deadlines(deadlines: Mapping[str, Mapping[str, Any]]) -> str:

@@ -114,6 +114,51 @@ def open_session(
         raise TransportError(f"zenoh: cannot open a {mode} session on {where}: {why}") from None
 
 
+def _loopback_port(endpoint: str) -> int | None:
+    """The port of ``tcp/127.0.0.1:PORT``; None for any other endpoint."""
+    prefix = f"tcp/{LOOPBACK}:"
+    if not endpoint.startswith(prefix):
+        return None
+    port = endpoint[len(prefix):].split("#")[0].split("?")[0]
+    return int(port) if port.isdigit() and 0 < int(port) < 65536 else None
+
+
+def _listening(port: int, timeout_s: float = 0.5) -> bool:
+    """Whether something accepts TCP connections on ``127.0.0.1:port``."""
+    try:
+        with socket.create_connection((LOOPBACK, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def join_or_host_router(endpoint: str, attempts: int = 5) -> tuple[Any, bool]:
+    """A client session on the router at ``endpoint``, or, when nothing listens there and it
+    is a loopback endpoint ``tcp/127.0.0.1:PORT``, a router session listening on it (on
+    127.0.0.1 only, scouting off: :func:`session_config`): this process is then the router
+    the other nodes join, until it ends. Two processes starting at once: the one that binds
+    the port hosts, the other joins it. Returns the session and whether this process hosts
+    the router; a one-line :class:`TransportError` if neither works."""
+    port = _loopback_port(endpoint)
+    last: TransportError | None = None
+    for _ in range(attempts):
+        if port is None or _listening(port):
+            try:
+                return open_session("client", connect=(endpoint,)), False
+            except TransportError as e:
+                if port is None:
+                    raise
+                last = e  # the router went away as we joined: try again
+        else:
+            try:
+                return open_session("router", listen=(endpoint,)), True
+            except TransportError as e:  # another process bound it first: join that one
+                last = e
+        time.sleep(0.1)
+    assert last is not None
+    raise last
+
+
 def topic_key(topic: str, namespace: str = "") -> str:
     """The Zenoh key of a topic: ``/a/b`` → ``a/b`` (``ns/a/b`` with a namespace)."""
     key = topic.strip("/")
@@ -518,6 +563,8 @@ class NodeHost:
                 )
         self.deadlines = {n.name: Deadlines() for n in nodes}
         self._queryables: list[Any] = []
+        self.topics: dict[str, Message | None] = {}
+        """Wall clock: the latest message of every topic (:meth:`serve_wallclock`)."""
 
     # ------------------------------------------------------------------ shared
 
@@ -651,7 +698,8 @@ class NodeHost:
         Parameters
         ----------
         duration_s : stop after this long (None: until ``should_stop()``)
-        on_tick : called with the node time [ns] after each tick
+        on_tick : called with the node time [ns] after the nodes' reset and after each tick
+            (:attr:`topics` then holds the latest message of every topic, read or published)
         """
         base = math.gcd(*(n.period_ns for n in self.nodes))
         # node time is the wall clock less the epoch of node time 0 (the stamp offset): nodes
@@ -660,11 +708,14 @@ class NodeHost:
         now = time.time() - epoch_s
         t_ns = max(0, math.ceil(now * 1e9 / base) * base)
         topics: dict[str, Message | None] = {t: None for t in self.readers}
+        self.topics = topics  # the latest message of every topic, for ``on_tick`` (a log)
         for node in self.nodes:
             out = node.reset(t_ns)
             self._publish(out, node)
             for port, msg in out.items():
                 topics[node.outputs[port].topic] = msg
+        if on_tick is not None:
+            on_tick(t_ns)
         end_ns = None if duration_s is None else t_ns + int(round(duration_s * 1e9))
         while not should_stop() and (end_ns is None or t_ns < end_ns):
             wait = epoch_s + t_ns * 1e-9 - time.time()

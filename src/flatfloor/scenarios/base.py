@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.config import Config
+from flatfloor.control.trajectory import Trajectory
 
 ReferenceFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 """Times [s], shape (k,) → reference states, shape (k, 7)."""
@@ -37,6 +38,10 @@ class Mission:
     closed : plan back to the first state
     hold_s : rest at the end this long, part of the reference [s]
     laps : how many times a closed plan is flown
+    trajectory : a plan given whole (``track``), followed as it is instead of planning
+        through ``states`` (then its first and last knot states, and one segment of its
+        duration); knots from t = 0
+    knots : collocation knots per segment (None: ``planner.knots``)
     """
 
     states: NDArray[np.float64]
@@ -44,6 +49,8 @@ class Mission:
     closed: bool
     hold_s: float
     laps: int = 1
+    trajectory: Trajectory | None = None
+    knots: int | None = None
 
     @property
     def planned_duration(self) -> float:
