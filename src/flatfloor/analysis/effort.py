@@ -26,11 +26,11 @@ thrusters' bounds) when the dual vector y of the pair (y·d_i = 1 on both) has y
 every thruster k — a certificate that depends on the geometry only. The rest (a demand
 beyond a pair's bounds, or out of reach) go to HiGHS (:func:`scipy.optimize.linprog`), all
 the samples of a fixed chunk of :data:`~flatfloor.analysis.metrics.CHUNK_ROWS` at once: the
-chunk's LP is block-diagonal, one block per sample, so its optimum is every sample's optimum (the blocks share nothing), at
-a twelfth of the time of one ``linprog`` call per sample. A demand the thrusters cannot meet
-is met as closely as they can: each block has slack variables on its two equality rows at a
-cost of :data:`SLACK_COST` per newton, and only the thrust is counted, so the value stays a
-lower bound.
+chunk's LP is block-diagonal, one block per sample, so its optimum is every sample's optimum
+(the blocks share nothing), at a twelfth of the time of one ``linprog`` call per sample. A
+demand the thrusters cannot meet is met as closely as they can: each block has slack
+variables on its two equality rows at a cost of :data:`SLACK_COST` per newton, and only the
+thrust is counted, so the value stays a lower bound.
 """
 
 from __future__ import annotations
