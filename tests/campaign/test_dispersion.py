@@ -295,3 +295,43 @@ def test_key_of_another_type_is_a_one_line_error(tmp_path, capsys, disperse, ove
     for want in wants:
         assert want in err, err
     assert not (tmp_path / "c").exists()  # nothing written
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("plant.gas.isq=uniform(50, 70)",
+     "unknown config key plant.gas.isq (did you mean plant.gas.isp?)"),
+    ("plant.mass.x=uniform(1, 2)", "plant.mass is not a section with keys of its own"),
+    ("controller.q.x=uniform(1, 2)", "keys inside a sub-section of controller cannot be dispersed"),
+])
+def test_bad_nested_keys(text, problem):
+    with pytest.raises(CampaignError) as info:
+        parse_dispersion(text)
+    assert problem in str(info.value)
+
+
+def test_keys_inside_sub_sections_are_dispersed_and_reproduced(tmp_path, capsys):
+    """``floor.roughness.seed`` and ``plant.gas.isp``: drawn per run, in the table, and each
+    run's reproduce command gives its metrics again."""
+    import json
+    import shlex
+
+    out = tmp_path / "s"
+    base = ["--set", "scenario.duration=2",
+            "--set", "floor.roughness={rms: 0.00005, correlation_length: 0.1, seed: 0}"]
+    assert main(["sweep", "coast", "--runs", "3", *base, "--workers", "1", "--no-figures",
+                 "--disperse", "floor.roughness.seed=randint(0, 1000)",
+                 "--disperse", "plant.gas.isp=uniform(50, 70)", "--out", str(out)]) == 0
+    rows = (out / "runs.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    seeds = {r.split(",")[header.index("floor.roughness.seed")] for r in rows[1:]}
+    assert len(seeds) == 3  # each run its own floor
+    summary = json.loads((out / "summary.json").read_text())
+    run = summary["notable_runs"][0]
+    argv = shlex.split(run["reproduce"])
+    argv = argv[argv.index("flatfloor") + 1:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "again")
+    capsys.readouterr()
+    assert main([*argv, "--quiet"]) == 0
+    again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    line = rows[1 + run["run"]].split(",")
+    assert float(line[header.index("e_xy_m")]) == again["e_xy_m"]

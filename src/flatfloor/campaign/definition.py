@@ -208,9 +208,12 @@ def _base_value(cfg: Config, d: Dispersion, types: dict[str, list[Any]]) -> Any:
     key = d.key
     if key == "seed":
         return cfg.seed
-    section, name = key.split(".")
+    section, name, *sub = key.split(".")
     if section not in ROLE_TYPES:
-        return getattr(getattr(cfg, section), name)
+        value = getattr(getattr(cfg, section), name)
+        for part in sub:  # a key inside a sub-section: None if the sub-section is not set
+            value = getattr(value, part, None) if value is not None else None
+        return value
     role = ROLE_TYPES[section]
     base_type = getattr(cfg, section).type
     run_types = types.get(section, [base_type])

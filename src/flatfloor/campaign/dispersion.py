@@ -37,10 +37,11 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import BaseModel
 from scipy.special import ndtr, ndtri
 
 from flatfloor.campaign.errors import CampaignError
-from flatfloor.config import SECTIONS, section_keys
+from flatfloor.config import ROLE_TYPES, SECTIONS, Config, section_keys
 
 Value = Any
 """A dispersed value: a number, a string, a bool, None, or a list of them."""
@@ -236,7 +237,7 @@ def _fail(text: str, problem: str) -> CampaignError:
     return CampaignError(f"--disperse {shown!r}: {problem}")
 
 
-_KEY = re.compile(r"(?P<key>seed|[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*)"
+_KEY = re.compile(r"(?P<key>seed|[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*){1,3})"
                   r"(?:\[(?P<index>\d+)\])?")
 _TOKEN = re.compile(r"\s*(?:(?P<punct>[(),\[\]])|(?P<str>'[^']*'|\"[^\"]*\")|"
                     r"(?P<word>[^\s(),\[\]'\"]+))")
@@ -420,7 +421,7 @@ def _distribution(text: str, name: str, args: list[Value]) -> Distribution:
 def _check_key(text: str, key: str) -> None:
     if key == "seed":
         return
-    section, field = key.split(".")
+    section, field, *sub = key.split(".")
     if section not in SECTIONS:
         close = difflib.get_close_matches(section, [*SECTIONS, "seed"], n=1, cutoff=0.6)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -431,6 +432,31 @@ def _check_key(text: str, key: str) -> None:
     if field not in fields:
         close = difflib.get_close_matches(field, fields, n=1, cutoff=0.6)
         hint = f" (did you mean {section}.{close[0]}?)" if close else ""
+        raise _fail(text, f"unknown config key {key}{hint}")
+    if sub:
+        _check_nested(text, key, section, [field, *sub])
+
+
+def _check_nested(text: str, key: str, section: str, parts: list[str]) -> None:
+    """A key inside a sub-section (``plant.gas.isp``, ``floor.roughness.seed``): each part
+    but the last a sub-section of the one before, the last one of its keys."""
+    if section in ROLE_TYPES:
+        raise _fail(text, f"{key}: keys inside a sub-section of {section} cannot be dispersed")
+    model: Any = Config.model_fields[section].annotation
+    where = section
+    for part in parts[:-1]:
+        field = model.model_fields.get(part)
+        sub = None
+        if field is not None:
+            for cand in (field.annotation, *getattr(field.annotation, "__args__", ())):
+                if isinstance(cand, type) and issubclass(cand, BaseModel):
+                    sub = cand
+        if sub is None:
+            raise _fail(text, f"{where}.{part} is not a section with keys of its own")
+        model, where = sub, f"{where}.{part}"
+    if parts[-1] not in model.model_fields:
+        close = difflib.get_close_matches(parts[-1], list(model.model_fields), n=1, cutoff=0.6)
+        hint = f" (did you mean {where}.{close[0]}?)" if close else ""
         raise _fail(text, f"unknown config key {key}{hint}")
 
 

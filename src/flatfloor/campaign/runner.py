@@ -84,8 +84,10 @@ def reproduce_command(resolved: ResolvedCampaign, index: int) -> str:
     for key in dict.fromkeys(slot.disp.key for slot in resolved.slots):
         if key == "seed":
             continue
-        section, name = key.split(".")
-        args += ["--set", f"{key}={_yaml_value(data[section][name])}"]
+        value: Any = data
+        for part in key.split("."):  # section.key, or a key inside a sub-section
+            value = value[part]
+        args += ["--set", f"{key}={_yaml_value(value)}"]
     args += ["--seed", str(spec.seed), "--out", f"out/run-{index}"]
     env = [f"{k}={v}" for k, v in sorted(WORKER_ENVIRONMENT.items())]
     return shlex.join([*env, *args])
@@ -191,10 +193,12 @@ def run_campaign(
     with OutputFolder(final, f"sweep {campaign.scenario} --runs {campaign.runs}",
                       overwrite=fresh, accept=same_campaign, say=say) as folder:
         work = folder.building
+        resumed = final
         if not fresh:  # resume: the journal of a stopped sweep, else of the finished one
-            for src in (folder.partial, folder.path):
+            for src, shown in ((folder.partial, Path(f"{final}.partial")), (folder.path, final)):
                 if (src / JOURNAL_NAME).is_file() and Journal.holds(src, header):
                     shutil.copyfile(src / JOURNAL_NAME, work / JOURNAL_NAME)
+                    resumed = shown
                     break
         with Journal.open(work, header) as journal:
             done = {i for i, r in journal.records.items()
@@ -203,7 +207,8 @@ def run_campaign(
             report = CampaignReport(folder.path, resolved, CampaignTable([], [], []),
                                     from_journal=len(done))
             if done:
-                say(f"resuming {final / JOURNAL_NAME}: {len(done)} of {campaign.runs} runs done")
+                say(f"resuming {resumed / JOURNAL_NAME}: {len(done)} of {campaign.runs} runs "
+                    "done")
             if todo:
                 say(f"running {len(todo)} run{'s' if len(todo) > 1 else ''} of "
                     f"{campaign.scenario} on {backend.description}")

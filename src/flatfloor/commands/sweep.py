@@ -13,7 +13,8 @@ if TYPE_CHECKING:
 SWEEP_HELP = """\
 Run SCENARIO N times with dispersed parameters, on local processes or a Dask cluster.
 
-dispersions (--disperse KEY=EXPR, repeatable; KEY any config key, KEY[i] one element):
+dispersions (--disperse KEY=EXPR, repeatable; KEY any config key, KEY[i] one element,
+  a.b.c a key inside a sub-section, e.g. floor.roughness.seed):
   normal(mean, std)   truncnormal(mean, std, low, high)   uniform(low, high)
   randint(low, high)  choice(a, b, ...)   seed  (each run its own config seed)
   a numeric distribution on a list key (plant.thruster_force_scale) draws every element.
