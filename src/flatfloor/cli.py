@@ -9,6 +9,7 @@ import threading
 import traceback
 from collections.abc import Sequence
 
+from flatfloor.commands import add_overwrite
 from flatfloor.scenarios import registry
 
 
@@ -22,11 +23,6 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="override one config key, e.g. --set plant.mass=225 (value parsed as YAML)",
     )
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-
-
-def _overwrite(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an earlier result in --out (only once the new one is complete)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="random seed (sets seed)")
     run.add_argument("--out", metavar="DIR",
                      help="output folder (default: a new out/SCENARIO-YYYYmmdd-HHMMSS)")
-    _overwrite(run)
+    add_overwrite(run)
     from flatfloor.commands.run import add_run_output_options
 
     add_run_output_options(run)

@@ -7,6 +7,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from flatfloor.commands import add_overwrite
+
 FORMATS = ("png", "svg", "pdf")
 """The formats of ``--format`` (:data:`flatfloor.analysis.figures.FIGURE_FORMATS`)."""
 
@@ -25,8 +27,7 @@ def add_figures_parser(sub: Any) -> None:
     p.add_argument("--format", choices=FORMATS, default="png",
                    help="file format: png (110 dpi), or the vector svg or pdf (default png)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an earlier result in --out (only once the new one is complete)")
+    add_overwrite(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
 
@@ -35,21 +36,12 @@ def run_figures(args: argparse.Namespace) -> int:
     """``flatfloor figures``: read the log (every check), then draw into ``--out``, built
     whole as every command's output folder."""
     from flatfloor.analysis.figures import save_figures
-    from flatfloor.errors import FlatfloorError
     from flatfloor.io.folder import OutputFolder, check_path
-    from flatfloor.io.mcap_log import LogError
     from flatfloor.io.report import figure_label, run_from_log
 
     out = check_path(args.out, "--out")
     check_path(args.log, "LOG")
-    try:
-        run = run_from_log(args.log)
-    except FlatfloorError:
-        raise
-    except (ValueError, TypeError, KeyError, IndexError, AttributeError) as e:
-        # what the log holds does not fit what a flatfloor log holds
-        raise LogError(f"{args.log}: not a log flatfloor can draw "
-                       f"({type(e).__name__}: {e})") from e
+    run = run_from_log(args.log)
     with OutputFolder(out, f"figures {args.log}", overwrite=args.overwrite) as folder:
         paths = save_figures(run.result, folder.building, run.geometry.wheel_speed_limit,
                              load=run.load, fmt=args.format, label=figure_label(run))

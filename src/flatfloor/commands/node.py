@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from flatfloor.commands import add_overwrite
 from flatfloor.errors import ConfigError
 from flatfloor.scenarios import registry
 
@@ -78,8 +79,7 @@ def add_node_parser(sub: Any, common: Any) -> None:
     p.add_argument("--out", metavar="DIR",
                    help="simulator: record the run into DIR (log.mcap, timeseries.csv, "
                    "metrics.json, events.json), built whole when the node stops")
-    p.add_argument("--overwrite", action="store_true",
-                   help="with --out: replace an earlier result in DIR")
+    add_overwrite(p, "with --out: replace an earlier result in DIR")
     p.add_argument("--lockstep", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--run-dir", help=argparse.SUPPRESS)
     p.add_argument("--stream", action="store_true", help=argparse.SUPPRESS)

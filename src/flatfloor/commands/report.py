@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from flatfloor.commands import add_overwrite
+
 
 def add_report_parser(sub: Any) -> None:
     """Add the ``report`` subcommand to the CLI's subparsers."""
@@ -20,8 +22,7 @@ def add_report_parser(sub: Any) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--label", action="append", default=[], metavar="NAME",
                    help="name of a run in the report (repeatable, in the order of the logs)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an earlier result in --out (only once the new one is complete)")
+    add_overwrite(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
 
@@ -31,7 +32,6 @@ def run_report(args: argparse.Namespace) -> int:
 
     from flatfloor.errors import FlatfloorError
     from flatfloor.io.folder import OutputFolder, check_path
-    from flatfloor.io.mcap_log import LogError
     from flatfloor.io.report import run_from_log, write_report
 
     out = check_path(args.out, "--out")
@@ -49,14 +49,7 @@ def run_report(args: argparse.Namespace) -> int:
             label = Path(path).parent.name or Path(path).stem
             if any(r.label == label for r in runs):
                 label = f"{label} ({i + 1})"
-        try:
-            runs.append(run_from_log(path, label))
-        except FlatfloorError:
-            raise
-        except (ValueError, TypeError, KeyError, IndexError, AttributeError) as e:
-            # what the log holds does not fit what a flatfloor log holds
-            raise LogError(f"{path}: not a log flatfloor can report on "
-                           f"({type(e).__name__}: {e})") from e
+        runs.append(run_from_log(path, label))
     with OutputFolder(out, "report " + " ".join(args.logs), overwrite=args.overwrite) as folder:
         written = write_report(runs, folder.building)
         folder.commit()

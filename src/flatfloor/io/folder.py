@@ -119,7 +119,6 @@ class OutputFolder:
         self.say = say
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.building = self.path.with_name(f".{self.path.name}.building-{os.getpid()}")
-        self.stop_reason: str | None = None
         self._lock_path = self.path.with_name(f".{self.path.name}.lock")
         self._lock: IO[str] | None = None
         self._committed = False
@@ -152,7 +151,7 @@ class OutputFolder:
                 if kind is None or self._is_bad_input(exc):
                     _remove(self.building)
                 else:
-                    self._keep_partial(self.stop_reason or self._reason(exc))
+                    self._keep_partial(self._reason(exc))
         finally:
             self._release()
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import queue
-import tempfile
 import threading
 from pathlib import Path
 from typing import IO, Any
@@ -14,21 +13,8 @@ import numpy as np
 
 from flatfloor.analysis.result import SimResult
 from flatfloor.atomic import atomic_write, temporary_beside
-from flatfloor.errors import FlatfloorError
 
 STATE_COLUMNS = ("x", "y", "theta", "vx", "vy", "omega", "wheel_speed")
-
-
-def prepare_out_dir(path: str | Path) -> Path:
-    """Create the output folder (and parents); a one-line error if it cannot be written."""
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
-        probe.close()
-    except OSError as e:
-        raise FlatfloorError(f"--out {out}: cannot write there ({e.strerror or e})") from None
-    return out
 
 
 def write_json(path: Path, data: Any) -> None:

@@ -396,7 +396,23 @@ def metrics_from_log(log: LogData, result: SimResult, extra: dict[str, Any],
 
 
 def run_from_log(path: str | Path, label: str | None = None) -> ReportRun:
-    """A :class:`ReportRun` from an MCAP log (of a run, or a recording of the platform)."""
+    """A :class:`ReportRun` from an MCAP log (of a run, or a recording of the platform).
+
+    Raises
+    ------
+    LogError, ReportError : the log cannot be read, or what it holds is not what a
+        flatfloor log holds (one line naming it).
+    """
+    try:
+        return _run_from_log(path, label)
+    except FlatfloorError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError) as e:
+        raise LogError(f"{path}: not a log flatfloor can read ({type(e).__name__}: {e})"
+                       ) from e
+
+
+def _run_from_log(path: str | Path, label: str | None) -> ReportRun:
     log = read_log(path)
     result, extra = result_from_log(log)
     config = log.config()

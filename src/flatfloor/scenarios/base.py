@@ -16,12 +16,15 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.config import Config
 from flatfloor.control.trajectory import Trajectory
+from flatfloor.errors import ConfigError
+from flatfloor.paths import check_path
 
 ReferenceFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 """Times [s], shape (k,) → reference states, shape (k, 7)."""
@@ -128,3 +131,17 @@ class FreeScenario(Scenario):
     @abstractmethod
     def reference(self, cfg: Config) -> ReferenceFn:
         """What the errors are measured against."""
+
+
+def scenario_file(cfg: Config, key: str, scenario: str, what: str) -> Path:
+    """The file the config key ``scenario.<key>`` names (a mission, a trajectory), which the
+    scenario ``scenario`` needs: ``what`` says what it is and how to give it.
+
+    Raises
+    ------
+    ConfigError : the key is not set, or its path cannot be held by the system.
+    """
+    path = getattr(cfg.scenario, key)
+    if path is None:
+        raise ConfigError(f"scenario.{key}: the {scenario} scenario needs {what}")
+    return check_path(path, f"scenario.{key}")

@@ -39,8 +39,7 @@ from flatfloor import yaml12
 from flatfloor.config import Config
 from flatfloor.control.planner import Planner
 from flatfloor.errors import ConfigError, PlanningError
-from flatfloor.paths import check_path
-from flatfloor.scenarios.base import Mission, TrackingScenario
+from flatfloor.scenarios.base import Mission, TrackingScenario, scenario_file
 
 Array = NDArray[np.float64]
 
@@ -211,11 +210,8 @@ class MissionScenario(TrackingScenario):
     summary = "your own waypoints from a mission file: flatfloor run mission FILE.yaml"
 
     def mission(self, cfg: Config) -> Mission:
-        path = cfg.scenario.mission_file
-        if path is None:
-            raise ConfigError("scenario.mission_file: the mission scenario needs a mission "
-                              "file (flatfloor run mission FILE.yaml)")
-        return read_mission(check_path(path, "scenario.mission_file"), cfg)
+        return read_mission(scenario_file(cfg, "mission_file", self.name, "a mission file "
+                                          "(flatfloor run mission FILE.yaml)"), cfg)
 
 
 SCENARIO = MissionScenario()

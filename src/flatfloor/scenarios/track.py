@@ -42,8 +42,7 @@ from flatfloor.config import Config
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.errors import ConfigError
 from flatfloor.model.platform import NX
-from flatfloor.paths import check_path
-from flatfloor.scenarios.base import Mission, TrackingScenario
+from flatfloor.scenarios.base import Mission, TrackingScenario, scenario_file
 from flatfloor.scenarios.mission import check_waypoints
 
 Array = NDArray[np.float64]
@@ -238,11 +237,9 @@ class Track(TrackingScenario):
     summary = "follow a given plan: flatfloor run track --trajectory FILE (.json or .csv)"
 
     def mission(self, cfg: Config) -> Mission:
-        path = cfg.scenario.trajectory_file
-        if path is None:
-            raise ConfigError("scenario.trajectory_file: the track scenario needs a trajectory "
-                              "file (flatfloor run track --trajectory FILE)")
-        return read_trajectory(check_path(path, "scenario.trajectory_file"), cfg)
+        return read_trajectory(scenario_file(cfg, "trajectory_file", self.name, "a trajectory "
+                                             "file (flatfloor run track --trajectory FILE)"),
+                               cfg)
 
 
 SCENARIO = Track()
