@@ -10,6 +10,8 @@ Prints, as Markdown for benchmarks/RESULTS.md ("Hardware reproduction"):
   (0, 2) and a loop in its ground track;
 - the paper's simulated column: paper_tracker alone on the flat floor and on the default map
   (the 200 s circle, 5 seeds), against 3.27 cm and 7.59 cm;
+- flatfloor's default tracker beside paper_tracker on the same plants and seeds: accuracy,
+  firings, and the impulse against its lower bound (``impulse_lower_bound_Ns``);
 - a few single runs that show why the two configs are what they are (seed 0, roughness
   seed 0);
 
@@ -47,6 +49,7 @@ from machine import describe_machine  # noqa: E402  (a sibling module, after the
 HARDWARE = [str(ROOT / "configs" / "paper_hardware.yaml"),
             str(ROOT / "configs" / "paper_tracker.yaml")]
 TRACKER = [str(ROOT / "configs" / "paper_tracker.yaml")]
+PLANT = [str(ROOT / "configs" / "paper_hardware.yaml")]  # with flatfloor's default tracker
 FIGURES = ROOT / "benchmarks" / "figures"
 
 # the paper (Bredenbeck et al.): Table 2 and the text about the hardware runs
@@ -150,10 +153,14 @@ def jobs(seeds: range, rough_seeds: range) -> list[tuple[str, str, list[str], li
                 keep = s == seeds[0] and r == rough_seeds[0]
                 out.append((scenario, scenario, HARDWARE,
                             [f"seed={s}", f"floor.roughness.seed={r}"], keep))
+                out.append((f"default tracker: {scenario}", scenario, PLANT,
+                            [f"seed={s}", f"floor.roughness.seed={r}"], False))
     for floor, label in (("flat", "circle flat"), ("default", "circle default map")):
         for s in seeds:
             out.append((label, "circle", TRACKER, [f"seed={s}", f"floor.map={floor}"],
                         False))
+            out.append((f"default tracker: {label}", "circle", [],
+                        [f"seed={s}", f"floor.map={floor}"], False))
     # single runs behind the choices (seed 0, roughness seed 0)
     stiff = "controller.r=[1,1,1,1,1,1,1,1,1]"
     for scenario in ("line", "semicircle"):
@@ -257,6 +264,28 @@ def simulated_table(results: list[dict[str, Any]]) -> list[str]:
                      f"{ratio(exy, p['e_xy_paper_m'])}) | {eth:.2f} ({p['e_theta_deg']}, "
                      f"{ratio(eth, p['e_theta_deg'])}) | {mean(rows, 'firings_per_s'):.2f} | "
                      f"{mark(0.5 <= exy / p['e_xy_paper_m'] <= 2)} |")
+    return lines
+
+
+def trackers_table(results: list[dict[str, Any]]) -> list[str]:
+    """Accuracy and gas, flatfloor's default tracker beside paper_tracker on the same plants
+    and seeds: the impulse against its lower bound (the least thrust the plan needed)."""
+    lines = ["| plant, trajectory (mean over the same runs) | tracker | e_\\|x,y\\| [cm] | "
+             "e_θ [°] | firings/s | impulse [N s] | least impulse [N s] | impulse / least |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, plant in (("line", "paper_hardware, line"),
+                         ("semicircle", "paper_hardware, semicircle"),
+                         ("circle default map", "default map, circle"),
+                         ("circle flat", "flat floor, circle")):
+        for tracker, key in (("paper_tracker", label), ("default", f"default tracker: {label}")):
+            rows = [r for r in results if r["label"] == key]
+            ratios = [r["metrics"]["impulse_ratio"] for r in rows]
+            lines.append(
+                f"| {plant} ({len(rows)} runs) | {tracker} "
+                f"| {100 * mean(rows, 'e_xy_paper_m'):.2f} | {mean(rows, 'e_theta_deg'):.2f} "
+                f"| {mean(rows, 'firings_per_s'):.2f} | {mean(rows, 'impulse_Ns'):.0f} "
+                f"| {mean(rows, 'impulse_lower_bound_Ns'):.1f} "
+                f"| {statistics.fmean(ratios):.2f} |")
     return lines
 
 
@@ -395,6 +424,8 @@ def main() -> None:
     print("\n".join(hardware_table(results, n)))
     print()
     print("\n".join(simulated_table(results)))
+    print()
+    print("\n".join(trackers_table(results)))
     print()
     print("\n".join(ablation_table(results)))
     paths = figures(results)
