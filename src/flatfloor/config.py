@@ -9,8 +9,9 @@ the truth plant is the controller's platform unless something is overridden.
 
 ``controller``, ``modulator`` and ``observer`` name their implementation in ``type``, and their
 other keys are that implementation's (:data:`ROLE_TYPES`; a pydantic union discriminated on
-``type``): each built-in type has a model of its own (:class:`TVLQRConfig`,
-:class:`SigmaDeltaConfig`, :class:`PWPFConfig`, :class:`PWMConfig`, :class:`KalmanConfig`), the
+``type``): each built-in type has a model of its own (:class:`TrackerConfig`,
+:class:`TVLQRConfig`, :class:`WrenchSigmaDeltaConfig`, :class:`SigmaDeltaConfig`,
+:class:`PWPFConfig`, :class:`PWMConfig`, :class:`KalmanConfig`), the
 keys every type shares in a base (``controller.rate``, ``modulator.min_on`` / ``min_off``); a
 plug-in type (``package.module:Class`` or ``path/file.py:Class``) has those shared keys and a
 free ``params`` mapping that the plug-in validates. A key of another type is an error naming
@@ -65,6 +66,7 @@ SECTIONS = (
 )
 
 TVLQR_TYPE = "flatfloor.control.tvlqr:TVLQR"
+TRACKER_TYPE = "flatfloor.control.tracker:Tracker"
 """``controller.type`` of the built-in time-varying LQR (the default)."""
 
 KALMAN_TYPE = "flatfloor.control.observer:KalmanFilter"
@@ -421,15 +423,16 @@ class ControllerBase(Section):
     """The keys of the ``controller:`` section whatever its ``type``."""
 
     type: str = Field(
-        description=f"implementation: {TVLQR_TYPE!r} (the built-in time-varying LQR) or a "
-        "plug-in 'package.module:Class' / 'path/file.py:Class'"
+        description=f"implementation: {TRACKER_TYPE!r} (the built-in tracker, the default), "
+        f"{TVLQR_TYPE!r} (the built-in time-varying LQR) or a plug-in "
+        "'package.module:Class' / 'path/file.py:Class'"
     )
     rate: Positive = Field(10.0, description="controller rate [Hz]")
 
 
 class TVLQRConfig(ControllerBase):
     """``controller:`` of the built-in time-varying LQR (:mod:`flatfloor.control.tvlqr`),
-    the default. Where ``q`` / ``r`` are not given, Bryson's rule sets them:
+    the paper's tracker. Where ``q`` / ``r`` are not given, Bryson's rule sets them:
     Q_ii = 1 / max_error_i², R_jj = 1 / max_input_j² (see :mod:`flatfloor.control.tvlqr` for
     why these values)."""
 
@@ -468,6 +471,79 @@ class TVLQRConfig(ControllerBase):
     )
 
 
+class TrackerConfig(ControllerBase):
+    """``controller:`` of the built-in tracker (:mod:`flatfloor.control.tracker`), the
+    default: a time-varying LQR on the body wrench with the wheel first, a disturbance
+    observer fed forward, and feedback on the state the modulator's owed impulse will give.
+    Each piece can be turned off; Bryson's rule sets the weights where ``q`` / ``r`` are not
+    given (see :mod:`flatfloor.control.tracker` for why these values)."""
+
+    type: Literal["flatfloor.control.tracker:Tracker"] = Field(
+        TRACKER_TYPE, description="the built-in tracker"
+    )
+    q: list[NonNegative] | None = Field(
+        None, description="diagonal of Q, 7 values [1/m², 1/m², 1/rad², 1/(m/s)², 1/(m/s)², "
+        "1/(rad/s)², 1/(rad/s)²]; default Bryson"
+    )
+    r: list[NonNegative] | None = Field(
+        None, description="diagonal of R: with wheel_first 4 values [1/(N m)², 1/N², 1/N², "
+        "1/(N m)²] for (wheel torque, body force x, y, thrusters' torque), else 1 + n values "
+        "[1/(N m)², 1/N², …]; default Bryson"
+    )
+    qf: list[NonNegative] | None = Field(
+        None, description="diagonal of Q_f, 7 values (units of q); default: the hold "
+        "controller's cost-to-go"
+    )
+    max_position_error: Positive = Field(
+        0.02, description="Bryson: acceptable x, y error [m]"
+    )
+    max_heading_error_deg: Positive = Field(3.0, description="Bryson: acceptable θ error [deg]")
+    max_velocity_error: Positive = Field(
+        0.1, description="Bryson: acceptable ẋ, ẏ error [m/s]"
+    )
+    max_angular_rate_error_deg: Positive = Field(
+        10.0, description="Bryson: acceptable θ̇ error [deg/s]"
+    )
+    max_wheel_speed_error: Positive = Field(
+        31.4, description="Bryson: acceptable wheel speed error [rad/s] (half the limit)"
+    )
+    max_thrust: Positive | None = Field(
+        None, description="Bryson: force scale [N], of the body force (wheel_first) or of "
+        "each thruster; default the thrust of one thruster"
+    )
+    max_wheel_torque: Positive | None = Field(
+        None, description="Bryson: wheel torque scale [N m]; default the torque limit"
+    )
+    wheel_first: Annotated[bool, Field(strict=True)] = Field(
+        True, description="design on (wheel torque, body force, thrusters' torque) so that the "
+        "wheel turns the platform and the thrusters move it"
+    )
+    max_thruster_torque: Positive = Field(
+        1.0, description="wheel_first: Bryson scale of the thrusters' torque [N m], the "
+        "price of unloading the wheel with the thrusters"
+    )
+    disturbance_time_constant: NonNegative = Field(
+        5.0, description="disturbance observer: averaging time of the floor's force [s]; "
+        "0 turns it off"
+    )
+    disturbance_torque_time_constant: NonNegative = Field(
+        5.0, description="disturbance observer: averaging time of the torque [s]; 0 turns it "
+        "off"
+    )
+    owed_impulse: Annotated[bool, Field(strict=True)] = Field(
+        True, description="feed back the state the impulse requested but not yet sent will "
+        "give, so that the feedback and the modulator do not both correct the same pulse"
+    )
+    owed_impulse_time_constant: Positive = Field(
+        5.0, description="owed impulse older than this is forgotten [s] (a request the "
+        "thrusters could not give)"
+    )
+    fault_detection: Annotated[bool, Field(strict=True)] = Field(
+        True, description="find a thruster that gives no thrust when commanded, isolate it "
+        "and re-design the gains on the others"
+    )
+
+
 class ControllerPluginConfig(ControllerBase):
     """``controller:`` of a plug-in controller (:mod:`flatfloor.control.roles`)."""
 
@@ -484,8 +560,8 @@ class ControllerPluginConfig(ControllerBase):
         return _check_plugin_type("controller", v)
 
 
-ControllerConfig = TVLQRConfig
-"""The ``controller:`` section of the default type (the built-in time-varying LQR)."""
+ControllerConfig = TrackerConfig
+"""The ``controller:`` section of the default type (the built-in tracker)."""
 
 
 MAX_KNOTS = 2001
@@ -507,7 +583,8 @@ class ModulatorBase(Section):
     and off times, which every modulator honours."""
 
     type: str = Field(
-        description="implementation: sigma_delta | pwpf | pwm (built-in) or a plug-in "
+        description="implementation: wrench_sigma_delta | sigma_delta | pwpf | pwm (built-in) "
+        "or a plug-in "
         "'package.module:Class' / 'path/file.py:Class'"
     )
     min_on: NonNegative = Field(0.1, description="valve minimum on time [s]")
@@ -515,7 +592,7 @@ class ModulatorBase(Section):
 
 
 class SigmaDeltaConfig(ModulatorBase):
-    """``modulator:`` of the built-in Σ∆ modulator (the default): no keys of its own."""
+    """``modulator:`` of the built-in Σ∆ modulator (the paper's): no keys of its own."""
 
     type: Literal["sigma_delta", "flatfloor.control.modulators:SigmaDelta"] = Field(
         "sigma_delta", description="Σ∆ modulation of the accumulated impulse error"
@@ -550,6 +627,33 @@ class PWMConfig(ModulatorBase):
     pwm_window: Positive = Field(1.0, description="PWM window [s]")
 
 
+class WrenchSigmaDeltaConfig(ModulatorBase):
+    """``modulator:`` of the built-in wrench Σ∆ modulator (the default,
+    :class:`~flatfloor.control.modulators.WrenchSigmaDelta`): the impulse owed on the body's
+    force and torque, and each period the set of valves (and the wheel torque) that leaves
+    the least owed, with a price on opening a valve and on gas."""
+
+    type: Literal["wrench_sigma_delta", "flatfloor.control.modulators:WrenchSigmaDelta"] = Field(
+        "wrench_sigma_delta", description="Σ∆ modulation of the body wrench, valves chosen "
+        "together with the wheel"
+    )
+    firing_cost: NonNegative = Field(
+        1.5, description="price of opening a valve, in squared pulses of owed force "
+        "impulse [-]: a pulse starts when about (1 + firing_cost) / 2 pulses are owed"
+    )
+    fuel_cost: NonNegative = Field(
+        0.0, description="price of a pulse of gas, in squared pulses [-]"
+    )
+    body_torque_scale: Positive = Field(
+        1.0, description="owed torque impulse that costs as much as one owed force pulse "
+        "[N m s]: larger lets one thruster fire alone, its torque taken by the wheel"
+    )
+    thruster_torque_scale: Positive = Field(
+        1.0, description="owed thrusters' torque impulse (the wheel's unloading) that costs "
+        "as much as one owed force pulse [N m s]"
+    )
+
+
 class ModulatorPluginConfig(ModulatorBase):
     """``modulator:`` of a plug-in modulator (:mod:`flatfloor.control.roles`)."""
 
@@ -566,8 +670,8 @@ class ModulatorPluginConfig(ModulatorBase):
         return _check_plugin_type("modulator", v)
 
 
-ModulatorConfig = SigmaDeltaConfig
-"""The ``modulator:`` section of the default type (the built-in Σ∆ modulator)."""
+ModulatorConfig = WrenchSigmaDeltaConfig
+"""The ``modulator:`` section of the default type (the built-in wrench Σ∆ modulator)."""
 
 
 class ObserverBase(Section):
@@ -718,9 +822,10 @@ class RoleTypes:
 
 
 ROLE_TYPES: dict[str, RoleTypes] = {
-    "controller": RoleTypes("controller", (TVLQRConfig,), ControllerPluginConfig),
+    "controller": RoleTypes("controller", (TrackerConfig, TVLQRConfig), ControllerPluginConfig),
     "modulator": RoleTypes(
-        "modulator", (SigmaDeltaConfig, PWPFConfig, PWMConfig), ModulatorPluginConfig
+        "modulator", (WrenchSigmaDeltaConfig, SigmaDeltaConfig, PWPFConfig, PWMConfig),
+        ModulatorPluginConfig,
     ),
     "observer": RoleTypes("observer", (KalmanConfig,), ObserverPluginConfig),
 }
@@ -756,14 +861,16 @@ def _section_tag(section: str) -> Any:
 
 
 ControllerSection = Annotated[
-    Annotated[TVLQRConfig, Tag(TVLQR_TYPE)]
+    Annotated[TrackerConfig, Tag(TRACKER_TYPE)]
+    | Annotated[TVLQRConfig, Tag(TVLQR_TYPE)]
     | Annotated[ControllerPluginConfig, Tag(PLUGIN_TAG)],
     _section_tag("controller"),
 ]
 """The ``controller:`` section: the model of its ``type``."""
 
 ModulatorSection = Annotated[
-    Annotated[SigmaDeltaConfig, Tag("sigma_delta")]
+    Annotated[WrenchSigmaDeltaConfig, Tag("wrench_sigma_delta")]
+    | Annotated[SigmaDeltaConfig, Tag("sigma_delta")]
     | Annotated[PWPFConfig, Tag("pwpf")]
     | Annotated[PWMConfig, Tag("pwm")]
     | Annotated[ModulatorPluginConfig, Tag(PLUGIN_TAG)],
@@ -897,9 +1004,9 @@ class Config(Section):
     plant: PlantConfig = PlantConfig()
     floor: FloorConfig = FloorConfig()
     sensors: SensorsConfig = SensorsConfig()
-    controller: ControllerSection = TVLQRConfig()
+    controller: ControllerSection = TrackerConfig()
     planner: PlannerConfig = PlannerConfig()
-    modulator: ModulatorSection = SigmaDeltaConfig()
+    modulator: ModulatorSection = WrenchSigmaDeltaConfig()
     observer: ObserverSection = KalmanConfig()
     scenario: ScenarioConfig = ScenarioConfig()
     sim: SimConfig = SimConfig()

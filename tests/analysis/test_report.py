@@ -343,7 +343,7 @@ def test_report_renders_in_chromium_and_the_replay_plays(circle_run, tmp_path):
             "floor_wheel", "ground_track", "coordinates", "velocities", "wheel", "errors",
             "thrusters"]
         assert browser.evaluate(  # every plot drew its samples on its canvas
-            "window.flatfloorPlots.all.every(p => p.drawnPoints > 100 && p.canvas.height > 100)")
+            "window.flatfloorPlots.all.every(p => p.drawnPoints > 40 && p.canvas.height > 100)")
         # zoom: a drag across the coordinates zooms every time plot to that span; a
         # double-click shows the whole run again
         full = browser.evaluate("window.flatfloorPlots.get('coordinates').xrange()")

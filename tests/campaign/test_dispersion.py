@@ -274,12 +274,12 @@ def test_key_of_a_drawn_type():
 @pytest.mark.parametrize(
     "disperse, overrides, wants",
     [("modulator.pwpf_gain=uniform(10,20)", [],
-      ["modulator.pwpf_gain is not a key of modulator type 'sigma_delta'",
+      ["modulator.pwpf_gain is not a key of modulator type 'wrench_sigma_delta'",
        "(it belongs to 'pwpf')", "--set modulator.type=pwpf"]),
      ("modulator.pwm_window=uniform(0.5,1)", ["modulator.type=pwpf"],
       ["modulator.pwm_window is not a key of modulator type 'pwpf'", "(it belongs to 'pwm')"]),
      ("controller.params=choice(1)", [],
-      ["controller.params is not a key of controller type 'flatfloor.control.tvlqr:TVLQR'",
+      ["controller.params is not a key of controller type 'flatfloor.control.tracker:Tracker'",
        "plug-in types"])],
 )
 def test_key_of_another_type_is_a_one_line_error(tmp_path, capsys, disperse, overrides, wants):

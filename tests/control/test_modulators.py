@@ -13,6 +13,7 @@ from flatfloor.config import (
     PWMConfig,
     PWPFConfig,
     SigmaDeltaConfig,
+    WrenchSigmaDeltaConfig,
     load_config,
 )
 from flatfloor.control.modulators import (
@@ -21,6 +22,7 @@ from flatfloor.control.modulators import (
     PWPF,
     Modulator,
     SigmaDelta,
+    WrenchSigmaDelta,
     builtin_modulator,
     make_modulator,
 )
@@ -191,16 +193,17 @@ def test_factory_names_the_key_and_takes_a_class_path():
         assert type(make_modulator(section(type=path), FBAR, H)) is cls
     with pytest.raises(ConfigError, match="modulator.type: unknown modulator 'numpy:ndarray'"):
         make_modulator(ModulatorPluginConfig(type="numpy:ndarray"), FBAR, H)
-    with pytest.raises(ConfigError, match="modulator.type: must be one of 'sigma_delta', "
-                       "'pwpf', 'pwm', or a plug-in .*did you mean 'sigma_delta'"):
+    with pytest.raises(ConfigError, match="modulator.type: must be one of "
+                       "'wrench_sigma_delta', 'sigma_delta', 'pwpf', 'pwm', or a plug-in .*did you mean 'sigma_delta'"):
         load_config(overrides=["modulator.type=sigma-delta"])
 
 
 def test_the_built_in_names_are_the_config_types_of_the_built_in_modulators():
     role = ROLE_TYPES["modulator"]
     assert list(MODULATORS) == role.names
-    assert role.default == "sigma_delta"
-    models = {SigmaDelta: SigmaDeltaConfig, PWPF: PWPFConfig, PWM: PWMConfig}
+    assert role.default == "wrench_sigma_delta"
+    models = {WrenchSigmaDelta: WrenchSigmaDeltaConfig, SigmaDelta: SigmaDeltaConfig,
+              PWPF: PWPFConfig, PWM: PWMConfig}
     for model in role.builtin:
         for name in role.names_of(model):  # the short name and the class path
             cls = builtin_modulator(name)
@@ -219,7 +222,11 @@ def test_each_modulator_type_keeps_its_defaults():
     assert PWMConfig().model_dump() == {"type": "pwm", **shared, "pwm_window": 1.0}
     assert ModulatorPluginConfig(type="m:M").model_dump() == {"type": "m:M", **shared,
                                                               "params": {}}
-    assert load_config().modulator == SigmaDeltaConfig()
+    assert WrenchSigmaDeltaConfig().model_dump() == {
+        "type": "wrench_sigma_delta", **shared, "firing_cost": 1.5, "fuel_cost": 0.0,
+        "body_torque_scale": 1.0, "thruster_torque_scale": 1.0,
+    }
+    assert load_config().modulator == WrenchSigmaDeltaConfig()
 
 
 def test_set_type_selects_the_modulator_and_its_own_keys():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from flatfloor.config import ControllerConfig, load_config
+from flatfloor.config import TVLQRConfig, load_config
 from flatfloor.control.allocation import allocate
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.tvlqr import discretise, lqr_weights, riccati_backward, tvlqr
@@ -82,7 +82,7 @@ def test_discretise_falls_back_to_expm_for_a_general_matrix():
 
 
 def test_bryson_defaults_and_overrides():
-    cfg = ControllerConfig()
+    cfg = TVLQRConfig()
     w = lqr_weights(P, cfg)
     np.testing.assert_allclose(w.q[:2], 1 / cfg.max_position_error**2)
     np.testing.assert_allclose(w.q[2], 1 / math.radians(cfg.max_heading_error_deg) ** 2)
@@ -92,19 +92,19 @@ def test_bryson_defaults_and_overrides():
     np.testing.assert_allclose(w.r[0], 1 / P.wheel_torque_limit**2)
     np.testing.assert_allclose(w.r[1:], 1 / P.forces**2)
     assert w.qf is None
-    given = lqr_weights(P, ControllerConfig(q=[1.0] * 7, r=[2.0] * 9, qf=[3.0] * 7))
+    given = lqr_weights(P, TVLQRConfig(q=[1.0] * 7, r=[2.0] * 9, qf=[3.0] * 7))
     np.testing.assert_array_equal(given.q, 1.0)
     np.testing.assert_array_equal(given.r, 2.0)
     np.testing.assert_array_equal(given.qf, 3.0)
     with pytest.raises(ValueError, match="controller.r"):
-        lqr_weights(P, ControllerConfig(r=[1.0] * 3))
+        lqr_weights(P, TVLQRConfig(r=[1.0] * 3))
     with pytest.raises(ValueError, match="positive"):
-        lqr_weights(P, ControllerConfig(r=[0.0] * 9))
+        lqr_weights(P, TVLQRConfig(r=[0.0] * 9))
 
 
 def test_time_invariant_recursion_converges_to_solve_discrete_are():
     traj = rest_trajectory(duration=60.0)
-    cfg = ControllerConfig(qf=[1.0] * 7)  # far from the stationary solution on purpose
+    cfg = TVLQRConfig(qf=[1.0] * 7)  # far from the stationary solution on purpose
     ctrl = tvlqr(traj, P, cfg, H)
     w = lqr_weights(P, cfg)
     q, r = np.diag(w.q), np.diag(w.r)
@@ -121,7 +121,7 @@ def test_time_invariant_recursion_converges_to_solve_discrete_are():
 
 
 def test_default_terminal_weight_is_the_hold_cost_so_gains_are_stationary_at_rest():
-    ctrl = tvlqr(rest_trajectory(), P, ControllerConfig(), H)
+    ctrl = tvlqr(rest_trajectory(), P, TVLQRConfig(), H)
     scale = abs(ctrl.hold_gain).max()
     for k in (0, len(ctrl.times) // 2, -1):
         np.testing.assert_allclose(ctrl.gains[k], ctrl.hold_gain, atol=1e-8 * scale)
@@ -130,8 +130,8 @@ def test_default_terminal_weight_is_the_hold_cost_so_gains_are_stationary_at_res
 @pytest.mark.parametrize("qf", [None, [50.0, 50.0, 10.0, 5.0, 5.0, 1.0, 0.01]])
 def test_time_varying_recursion_matches_an_independent_implementation(qf):
     traj = spinning_trajectory(duration=12.3)  # not a multiple of the period
-    ctrl = tvlqr(traj, P, ControllerConfig(qf=qf), H)
-    w = lqr_weights(P, ControllerConfig())
+    ctrl = tvlqr(traj, P, TVLQRConfig(qf=qf), H)
+    w = lqr_weights(P, TVLQRConfig())
     q, r = np.diag(w.q), np.diag(w.r)
     m = math.ceil(12.3 / H)
     times = H * np.arange(m)
@@ -183,7 +183,7 @@ def simulate(ctrl, x0, duration, allocated=False, substeps=10):
 @pytest.mark.parametrize("make", [accelerating_line, spinning_trajectory])
 def test_closed_loop_converges_to_the_trajectory_from_a_perturbed_start(make):
     traj = make()
-    ctrl = tvlqr(traj, P, ControllerConfig(), H)
+    ctrl = tvlqr(traj, P, TVLQRConfig(), H)
     x0 = traj.state(0.0) + np.array([0.05, -0.04, math.radians(6), 0.01, 0.02, 0.02, 3.0])
     run = simulate(ctrl, x0, traj.duration)
     t_end, x_end = run[-1]
@@ -202,7 +202,7 @@ def test_allocated_thrusters_give_the_same_closed_loop():
     """The allocation keeps the wrench, so the loop with non-negative thrusters is the same
     (as long as the wheel torque is within its limit)."""
     traj = accelerating_line(duration=6.0)
-    ctrl = tvlqr(traj, P, ControllerConfig(), H)
+    ctrl = tvlqr(traj, P, TVLQRConfig(), H)
     x0 = traj.state(0.0) + np.array([0.02, 0.01, 0.02, 0.0, 0.0, 0.0, 0.0])
     relaxed = simulate(ctrl, x0, 6.0)
     pushed = simulate(ctrl, x0, 6.0, allocated=True)
@@ -217,7 +217,7 @@ def test_after_the_plan_it_holds_the_final_rest_state():
     x[:, 0] = 0.2 * (3 * s**2 - 2 * s**3)  # smooth rest-to-rest (inputs need not match)
     x[:, 3] = 0.2 * (6 * s - 6 * s**2) / 10.0
     traj = Trajectory.from_knots(t, x, np.zeros((11, P.nu)), P)
-    ctrl = tvlqr(traj, P, ControllerConfig(), H)
+    ctrl = tvlqr(traj, P, TVLQRConfig(), H)
     np.testing.assert_array_equal(ctrl.hold_input, 0.0)
     np.testing.assert_array_equal(ctrl.hold_state, traj.x[-1])
     x0 = x[-1] + np.array([0.03, -0.02, 0.05, 0.0, 0.01, 0.0, 0.0])
@@ -232,7 +232,7 @@ def test_after_the_plan_it_holds_the_final_rest_state():
 
 def test_tick_selection_and_hold():
     traj = accelerating_line(duration=2.0)
-    ctrl = tvlqr(traj, P, ControllerConfig(), H)
+    ctrl = tvlqr(traj, P, TVLQRConfig(), H)
     assert len(ctrl.times) == 20
     assert ctrl.tick(0.29999999999999999) == 3  # 0.3 in floating point
     assert ctrl.tick(0.3 - 0.01) == 2
@@ -253,7 +253,7 @@ def test_tick_selection_and_hold():
 
 def test_heading_error_is_wrapped():
     traj = spinning_trajectory()
-    ctrl = tvlqr(traj, P, ControllerConfig(), H)
+    ctrl = tvlqr(traj, P, TVLQRConfig(), H)
     for t in (0.0, 4.0, 11.1):
         ref = traj.state(t)
         a, b = ref.copy(), ref.copy()
@@ -268,14 +268,14 @@ def test_heading_error_is_wrapped():
 def test_rejects_bad_inputs():
     traj = rest_trajectory()
     with pytest.raises(ValueError, match="period"):
-        tvlqr(traj, P, ControllerConfig(), 0.0)
+        tvlqr(traj, P, TVLQRConfig(), 0.0)
     other = Trajectory.from_knots([0, 1], np.zeros((2, 7)), np.zeros((2, 4)), _small_platform())
     with pytest.raises(ValueError, match="inputs"):
-        tvlqr(other, P, ControllerConfig(), H)
+        tvlqr(other, P, TVLQRConfig(), H)
 
 
 def test_default_period_is_the_controller_rate():
-    ctrl = tvlqr(rest_trajectory(duration=2.0), P, ControllerConfig(rate=20.0))
+    ctrl = tvlqr(rest_trajectory(duration=2.0), P, TVLQRConfig(rate=20.0))
     assert ctrl.period_s == pytest.approx(0.05)
     assert len(ctrl.times) == 40
 

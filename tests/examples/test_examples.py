@@ -24,7 +24,7 @@ def test_the_plugins_config_names_the_users_classes(in_repo):
     roles = resolve_roles(load_config([PLUGINS]))
     assert roles.controller.__name__ == "PDController"
     assert roles.observer.__name__ == "BlendingObserver"
-    assert roles.modulator.__name__ == "SigmaDelta"  # not replaced: the built-in
+    assert roles.modulator.__name__ == "WrenchSigmaDelta"  # not replaced: the built-in
 
 
 def test_the_plugin_example_tracks_the_circle_through_the_cli(in_repo, tmp_path):

@@ -20,7 +20,9 @@ from flatfloor.config import (
     PWMConfig,
     PWPFConfig,
     SigmaDeltaConfig,
+    TrackerConfig,
     TVLQRConfig,
+    WrenchSigmaDeltaConfig,
     build_config,
     config_to_dict,
     load_config,
@@ -132,6 +134,15 @@ def test_valid_overrides_round_trip(mass, seed):
 
 TODAY_DEFAULTS = {
     "controller": {
+        "flatfloor.control.tracker:Tracker": {
+            "rate": 10.0, "q": None, "r": None, "qf": None, "max_position_error": 0.02,
+            "max_heading_error_deg": 3.0, "max_velocity_error": 0.1,
+            "max_angular_rate_error_deg": 10.0, "max_wheel_speed_error": 31.4,
+            "max_thrust": None, "max_wheel_torque": None, "wheel_first": True,
+            "max_thruster_torque": 1.0, "disturbance_time_constant": 5.0,
+            "disturbance_torque_time_constant": 5.0, "owed_impulse": True,
+            "owed_impulse_time_constant": 5.0, "fault_detection": True,
+        },
         "flatfloor.control.tvlqr:TVLQR": {
             "rate": 10.0, "q": None, "r": None, "qf": None, "max_position_error": 0.02,
             "max_heading_error_deg": 3.0, "max_velocity_error": 0.05,
@@ -140,6 +151,9 @@ TODAY_DEFAULTS = {
         },
     },
     "modulator": {
+        "wrench_sigma_delta": {"min_on": 0.1, "min_off": 0.2, "firing_cost": 1.5,
+                               "fuel_cost": 0.0, "body_torque_scale": 1.0,
+                               "thruster_torque_scale": 1.0},
         "sigma_delta": {"min_on": 0.1, "min_off": 0.2},
         "pwpf": {"min_on": 0.1, "min_off": 0.2, "pwpf_gain": 16.0, "pwpf_time_constant": 1.0,
                  "pwpf_on": 0.5, "pwpf_off": 0.1},
@@ -171,11 +185,11 @@ def error(overrides, files=()):
 
 def test_the_default_types_stay_the_defaults():
     cfg = load_config()
-    assert cfg.controller.type == "flatfloor.control.tvlqr:TVLQR"
-    assert cfg.modulator.type == "sigma_delta"
+    assert cfg.controller.type == "flatfloor.control.tracker:Tracker"
+    assert cfg.modulator.type == "wrench_sigma_delta"
     assert cfg.observer.type == "flatfloor.control.observer:KalmanFilter"
     assert (ControllerConfig, ModulatorConfig, ObserverConfig) == (
-        TVLQRConfig, SigmaDeltaConfig, KalmanConfig)
+        TrackerConfig, WrenchSigmaDeltaConfig, KalmanConfig)
     assert {s: r.default for s, r in ROLE_TYPES.items()} == {
         s: next(iter(types)) for s, types in TODAY_DEFAULTS.items()}
 
@@ -216,23 +230,24 @@ def test_a_plugin_type_has_the_shared_keys_and_free_params(section):
     "overrides, expected",
     [
         (["modulator.pwm_window=2"],
-         "modulator.pwm_window: not a key of modulator type 'sigma_delta' (it belongs to 'pwm')"),
+         "modulator.pwm_window: not a key of modulator type 'wrench_sigma_delta' (it belongs to "
+         "'pwm')"),
         (["modulator.type=pwm", "modulator.pwpf_gain=2"],
          "modulator.pwpf_gain: not a key of modulator type 'pwm' (it belongs to 'pwpf')"),
         (["modulator.type=flatfloor.control.modulators:SigmaDelta", "modulator.pwpf_on=0.4"],
          "modulator.pwpf_on: not a key of modulator type "
          "'flatfloor.control.modulators:SigmaDelta' (it belongs to 'pwpf')"),
         (["modulator.params={a: 1}"],
-         "modulator.params: not a key of modulator type 'sigma_delta' (it belongs to plug-in "
+         "modulator.params: not a key of modulator type 'wrench_sigma_delta' (it belongs to plug-in "
          "types 'package.module:Class' / 'path/file.py:Class')"),
         (["modulator.type=mine.py:Bang", "modulator.pwm_window=2"],
          "modulator.pwm_window: not a key of modulator type 'mine.py:Bang' (it belongs to "
          "'pwm')"),
         (["controller.type=mypkg:Ctrl", "controller.q=[1, 2]"],
          "controller.q: not a key of controller type 'mypkg:Ctrl' (it belongs to "
-         "'flatfloor.control.tvlqr:TVLQR')"),
+         "'flatfloor.control.tracker:Tracker' and 'flatfloor.control.tvlqr:TVLQR')"),
         (["controller.params={gain: 2}"],
-         "controller.params: not a key of controller type 'flatfloor.control.tvlqr:TVLQR' "
+         "controller.params: not a key of controller type 'flatfloor.control.tracker:Tracker' "
          "(it belongs to plug-in types 'package.module:Class' / 'path/file.py:Class')"),
         (["observer.type=obs.py:Mine", "observer.soft_gate=2"],
          "observer.soft_gate: not a key of observer type 'obs.py:Mine' (it belongs to "
@@ -302,12 +317,12 @@ def test_the_error_names_the_file_and_the_type_it_names(tmp_path):
 @pytest.mark.parametrize(
     "override, expected",
     [
-        ("modulator.type=bang_bang", "--set: modulator.type: must be one of 'sigma_delta', "
-         "'pwpf', 'pwm', or a plug-in 'package.module:Class' / 'path/file.py:Class' "
+        ("modulator.type=bang_bang", "--set: modulator.type: must be one of "
+         "'wrench_sigma_delta', 'sigma_delta', 'pwpf', 'pwm', or a plug-in 'package.module:Class' / 'path/file.py:Class' "
          "(got 'bang_bang')"),
         ("modulator.type=PWM", "did you mean 'pwm'?"),
-        ("controller.type=lqr", "--set: controller.type: must be "
-         "'flatfloor.control.tvlqr:TVLQR' or a plug-in 'package.module:Class' / "
+        ("controller.type=lqr", "--set: controller.type: must be one of "
+         "'flatfloor.control.tracker:Tracker', 'flatfloor.control.tvlqr:TVLQR', or a plug-in 'package.module:Class' / "
          "'path/file.py:Class' (got 'lqr')"),
         ("observer.type=kalman", "--set: observer.type: must be "
          "'flatfloor.control.observer:KalmanFilter' or a plug-in"),
@@ -398,7 +413,8 @@ def test_section_keys_cover_every_type_for_dispersions():
     from flatfloor.campaign.dispersion import parse_dispersion
 
     assert section_keys("modulator") == [
-        "type", "min_on", "min_off", "pwpf_gain", "pwpf_time_constant", "pwpf_on", "pwpf_off",
+        "type", "min_on", "min_off", "firing_cost", "fuel_cost", "body_torque_scale",
+        "thruster_torque_scale", "pwpf_gain", "pwpf_time_constant", "pwpf_on", "pwpf_off",
         "pwm_window", "params"]
     assert {"rate", "q", "max_thrust", "params"} <= set(section_keys("controller"))
     assert section_keys("sensors")[0] == "rate"

@@ -9,9 +9,10 @@ import pytest
 
 from flatfloor.cli import main
 from flatfloor.config import load_config
-from flatfloor.control.modulators import SigmaDelta
+from flatfloor.control.modulators import SigmaDelta, WrenchSigmaDelta
 from flatfloor.control.observer import KalmanFilter
 from flatfloor.control.roles import resolve, resolve_roles
+from flatfloor.control.tracker import Tracker
 from flatfloor.control.tvlqr import TVLQR
 from flatfloor.control.waypoints import circle_states
 from flatfloor.errors import ConfigError
@@ -19,9 +20,9 @@ from flatfloor.errors import ConfigError
 
 def test_the_defaults_resolve_to_the_built_in_classes():
     roles = resolve_roles(load_config())
-    assert roles.controller is TVLQR
+    assert roles.controller is Tracker
     assert roles.observer is KalmanFilter
-    assert roles.modulator is SigmaDelta
+    assert roles.modulator is WrenchSigmaDelta
 
 
 @pytest.fixture
@@ -105,7 +106,7 @@ def test_a_module_from_the_current_directory_and_a_file_path_both_resolve(plugin
         ("controller", "tvlqr", "'tvlqr' is not 'package.module:Class'"),
         ("controller", "missing.py:X", "no such file 'missing.py'"),
         ("observer", "myctrl:Zero", "Zero has no reset(x0, P0, t0)"),
-        ("modulator", "bang_bang", "'bang_bang' is not one of sigma_delta, pwpf, pwm"),
+        ("modulator", "bang_bang", "'bang_bang' is not one of wrench_sigma_delta, sigma_delta, pwpf, pwm"),
         ("modulator", "myctrl:Zero", "Zero has no reset()"),
     ],
 )
@@ -237,7 +238,8 @@ def test_a_plugin_given_a_built_in_key_is_a_config_error_naming_the_type():
     with pytest.raises(ConfigError) as e:
         load_config(overrides=["controller.type=derived:SeenConfig", "controller.q=[1]"])
     assert str(e.value) == ("--set: controller.q: not a key of controller type "
-                            "'derived:SeenConfig' (it belongs to 'flatfloor.control.tvlqr:TVLQR')")
+                            "'derived:SeenConfig' (it belongs to 'flatfloor.control.tracker:Tracker'"
+                            " and 'flatfloor.control.tvlqr:TVLQR')")
 
 
 def test_a_plugin_derived_from_a_built_in_reads_its_keys_from_params(derived_file):
@@ -270,13 +272,15 @@ def tvlqr_gain(model, cfg):
 
 
 def test_each_built_in_type_resolves_to_its_class_and_takes_its_own_section():
-    from flatfloor.config import ROLE_TYPES, KalmanConfig, TVLQRConfig
+    from flatfloor.config import ROLE_TYPES, KalmanConfig, TrackerConfig, TVLQRConfig
     from flatfloor.control.modulators import PWM, PWPF
 
-    classes = {"controller": {"flatfloor.control.tvlqr:TVLQR": (TVLQR, TVLQRConfig)},
+    classes = {"controller": {"flatfloor.control.tvlqr:TVLQR": (TVLQR, TVLQRConfig),
+                              "flatfloor.control.tracker:Tracker": (Tracker, TrackerConfig)},
                "observer": {"flatfloor.control.observer:KalmanFilter":
                             (KalmanFilter, KalmanConfig)},
-               "modulator": {"sigma_delta": (SigmaDelta, None), "pwpf": (PWPF, None),
+               "modulator": {"wrench_sigma_delta": (WrenchSigmaDelta, None),
+                             "sigma_delta": (SigmaDelta, None), "pwpf": (PWPF, None),
                              "pwm": (PWM, None)}}
     for section, role in ROLE_TYPES.items():
         assert set(role.names) == set(classes[section])

@@ -93,7 +93,8 @@ def test_a_reader_rejects_and_counts_malformed_messages(bus):
 
 def test_a_malformed_message_on_a_lockstep_topic_is_rejected_counted_and_not_fatal(bus):
     node_side, sim, ext = bus(), bus(), bus()
-    setup = describe("circle", load_config())
+    # the per-thruster Σ∆: a full-force request opens its valve at once
+    setup = describe("circle", load_config(overrides=["modulator.type=sigma_delta"]))
     modulator = build_nodes(setup, only=("modulator",))["modulator"]
     host = NodeHost(node_side, [modulator], lockstep=True, n_thrusters=8)
     host.declare_lockstep()

@@ -8,6 +8,16 @@ are 1 and 2 periods): a valve that opened less than ``min_on`` ago stays open, o
 less than ``min_off`` ago stays closed. Requests are clipped to [0, f̄] first (a thruster
 cannot pull, and asking for more than f̄ means "always on").
 
+- :class:`WrenchSigmaDelta` (``"wrench_sigma_delta"``, the default): Σ∆ on the body's
+  wrench rather than on each thruster. It takes the whole relaxed request (wheel torque and
+  thruster forces), keeps the impulse still owed on the body force (x, y), on the body
+  torque and on the thrusters' share of the torque, and each period opens the set of valves,
+  among all 2ⁿ that the minimum on/off times allow, that leaves the least owed, with the
+  wheel taking at once what torque it can (see the class). Zero-mean noise in the request
+  cancels in the owed impulse instead of firing two opposite thrusters, one thruster may
+  fire alone with the wheel holding the heading, and a price on opening a valve gives
+  fewer, longer pulses. It needs the thruster geometry (``attach(platform)``, which the
+  modulator node calls).
 - :class:`SigmaDelta` (``"sigma_delta"``, the paper's): per thruster, the accumulated impulse
   error e (requested − delivered, [N s]); each period e += f_request h, the valve opens when
   e ≥ f̄ h / 2 (half a pulse), and e −= f̄ h for a period spent open. Without a minimum-off
@@ -34,8 +44,9 @@ The wheel torque is not modulated (it is continuous).
 from __future__ import annotations
 
 import importlib
+import itertools
 import math
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,9 +57,13 @@ from flatfloor.config import (
     PWMConfig,
     PWPFConfig,
     SigmaDeltaConfig,
+    WrenchSigmaDeltaConfig,
     builtin_settings,
 )
 from flatfloor.errors import ConfigError
+
+if TYPE_CHECKING:
+    from flatfloor.model.platform import Platform
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -160,6 +175,146 @@ class Modulator:
         self._since[switched] = t
         self.on[:] = cmd
         return cmd
+
+
+class WrenchSigmaDelta(Modulator):
+    """Σ∆ modulation of the body wrench, the valves chosen together with the wheel.
+
+    State: the impulse owed (requested − given) on the body force e_F [N s] (body frame,
+    shape (2,)), on the body torque e_B [N m s] and on the thrusters' share of the torque
+    e_T [N m s] (what the controller asked of the thrusters to unload the wheel). Each
+    period, with the request's body wrench (F, τ_T from the thrusters, τ_B = τ_T − τ_w
+    on the body) added to what is owed, every set S of valves the minimum on/off times allow
+    is scored, with the wheel's torque τ_w(S) = clip(τ_S − (e_B + τ_B h) / h) taking the
+    rest of the body torque at once::
+
+        J(S) = |e_F + F h − F_S h|² / p² + (e_B + τ_B h − (τ_S − τ_w(S)) h)² / b²
+               + (e_T + τ_T h − τ_S h)² / m² + firing_cost · (valves S opens)
+               + fuel_cost · (gas of S) / p
+
+    with p = f̄ h (one pulse), b = ``body_torque_scale``, m = ``thruster_torque_scale``;
+    the least J is sent and its remainders are what is owed next. With the costs at zero
+    and one thruster per direction this is per-axis Σ∆ (a valve opens when half a pulse is
+    owed); ``firing_cost`` c makes a pulse start only when about (1 + c) / 2 pulses are owed.
+    What is owed is kept within ±5 pulses (±5 b, ±5 m) so that a request the thrusters
+    cannot give does not wind up.
+
+    The force is owed in the body frame: the platform turns by θ̇ h between periods, which
+    is below a degree at the rates it flies. Use :meth:`modulate` (the modulator node does);
+    :meth:`step` is the thruster-only form (no wheel request, the wheel torque discarded).
+
+    Parameters
+    ----------
+    As :class:`Modulator`. :meth:`attach` must be called with the platform before a step.
+
+    Raises
+    ------
+    ValueError : :meth:`attach` with more than 12 thrusters (2ⁿ sets) or a platform whose
+        thrusters are not the ones the modulator was built for.
+    """
+
+    settings = WrenchSigmaDeltaConfig
+    cfg: WrenchSigmaDeltaConfig
+    MAX_THRUSTERS: ClassVar[int] = 12
+    """The most thrusters a platform may have (every one of the 2ⁿ sets is scored)."""
+    _CLAMP: ClassVar[float] = 5.0
+
+    def __init__(
+        self, forces: ArrayLike, period_s: float, cfg: ModulatorBase | None = None
+    ) -> None:
+        self._sets: NDArray[np.bool_] | None = None
+        self.disabled = np.zeros(np.size(forces), dtype=bool)
+        super().__init__(forces, period_s, cfg)
+
+    def attach(self, platform: Platform) -> None:
+        """Take the thruster geometry (wrench matrix, shape (3, 1 + n)) and the wheel's
+        torque limit of the controller's platform model."""
+        if platform.n_thrusters != self.n or not np.allclose(platform.forces, self.forces):
+            raise ValueError("modulator: the platform's thrusters are not the modulator's")
+        if self.n > self.MAX_THRUSTERS:
+            raise ValueError(
+                f"modulator: wrench_sigma_delta scores all 2^n valve sets and takes at most "
+                f"{self.MAX_THRUSTERS} thrusters, the platform has {self.n}; use sigma_delta"
+            )
+        w = np.array(platform.wrench_matrix, dtype=float)
+        self._w = w
+        self._torque_limit = float(platform.wheel_torque_limit)
+        sets = np.array(list(itertools.product((False, True), repeat=self.n)), dtype=bool)
+        self._sets = sets
+        self._set_wrench = (sets * self.forces) @ w[:, 1:].T  # (2ⁿ, 3)
+        self._set_gas = (sets * self.forces).sum(axis=1) * self.period_s
+        self._pulse = float(np.mean(self.forces)) * self.period_s
+
+    def disable(self, index: int) -> None:
+        """Never open valve ``index`` again (a thruster found failed); all others take its
+        share."""
+        self.disabled[index] = True
+
+    def reset(self) -> None:
+        super().reset()
+        self.owed_force = np.zeros(2)
+        self.owed_body_torque = 0.0
+        self.owed_thruster_torque = 0.0
+
+    def step(self, t: float, f_request: ArrayLike) -> BoolArray:
+        f = np.asarray(f_request, dtype=float)
+        if f.shape != (self.n,):
+            raise ValueError(f"f_request must have shape ({self.n},), got {f.shape}")
+        on, _ = self.modulate(t, np.concatenate(([0.0], f)))
+        return on
+
+    def modulate(self, t: float, u: ArrayLike) -> tuple[BoolArray, float]:
+        """Valve commands and wheel torque for [t, t + h).
+
+        Parameters
+        ----------
+        t : time of the controller tick [s]
+        u : shape (1 + n,) — the relaxed request [τ_w, f_0 … f_{n-1}] [N m, N …] (signed,
+            any size: only the wrench it stands for counts)
+
+        Returns
+        -------
+        (on, tau) : valves, bool shape (n,); wheel torque [N m] within its limit.
+        """
+        if self._sets is None:
+            raise ValueError("modulator: wrench_sigma_delta needs attach(platform) first")
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.n + 1,) or not np.isfinite(u).all():
+            raise ValueError(f"u must be finite with shape ({self.n + 1},), got {u.shape}")
+        h, lim = self.period_s, self._torque_limit
+        wrench = self._w[:, 1:] @ u[1:]  # what the thrusters should give: F_x, F_y, τ_T
+        tau_body = wrench[2] - min(max(float(u[0]), -lim), lim)
+        owed_f = self.owed_force + wrench[:2] * h
+        owed_b = self.owed_body_torque + tau_body * h
+        owed_t = self.owed_thruster_torque + wrench[2] * h
+        held = t - self._since
+        must_on = self.on & (held < self.min_on - self._eps) & ~self.disabled
+        must_off = (~self.on & (held < self.min_off - self._eps)) | self.disabled
+        sets, sw = self._sets, self._set_wrench
+        allowed = sets[:, must_on].all(axis=1) & ~sets[:, must_off].any(axis=1)
+        rest_f = owed_f - sw[:, :2] * h
+        tau_w = np.clip(sw[:, 2] - owed_b / h, -lim, lim)
+        rest_b = owed_b - (sw[:, 2] - tau_w) * h
+        rest_t = owed_t - sw[:, 2] * h
+        c = self.cfg
+        p = self._pulse
+        cost = (
+            (rest_f**2).sum(axis=1) / p**2
+            + (rest_b / c.body_torque_scale) ** 2
+            + (rest_t / c.thruster_torque_scale) ** 2
+            + c.firing_cost * (sets & ~self.on).sum(axis=1)
+            + c.fuel_cost * self._set_gas / p
+        )
+        k = int(np.argmin(np.where(allowed, cost, np.inf)))
+        cmd = sets[k].copy()
+        self._since[cmd != self.on] = t
+        self.on[:] = cmd
+        k_f, k_b = self._CLAMP * p, self._CLAMP * c.body_torque_scale
+        k_t = self._CLAMP * c.thruster_torque_scale
+        self.owed_force = np.clip(rest_f[k], -k_f, k_f)
+        self.owed_body_torque = float(np.clip(rest_b[k], -k_b, k_b))
+        self.owed_thruster_torque = float(np.clip(rest_t[k], -k_t, k_t))
+        return cmd.copy(), float(tau_w[k])
 
 
 class SigmaDelta(Modulator):
@@ -277,6 +432,7 @@ class PWM(Modulator):
 
 
 MODULATORS: dict[str, type[Modulator]] = {
+    "wrench_sigma_delta": WrenchSigmaDelta,
     "sigma_delta": SigmaDelta,
     "pwpf": PWPF,
     "pwm": PWM,
@@ -296,7 +452,8 @@ def make_modulator(cfg: ModulatorBase, forces: ArrayLike, period_s: float) -> Mo
 
     Parameters
     ----------
-    cfg : ``modulator:`` settings; ``type`` is ``"sigma_delta"``, ``"pwpf"``, ``"pwm"`` (or
+    cfg : ``modulator:`` settings; ``type`` is ``"wrench_sigma_delta"``, ``"sigma_delta"``,
+        ``"pwpf"``, ``"pwm"`` (or
         their class paths) or ``"package.module:Class"`` for a :class:`Modulator` subclass of
         your own
     forces : shape (n,) — thrust of each thruster [N]

@@ -36,6 +36,7 @@ from flatfloor.messages.types import (
     ReferenceState,
     StateEstimate,
     ThrusterCommand,
+    ThrusterHealth,
     WheelCommand,
     WheelEncoder,
 )
@@ -229,12 +230,22 @@ class ObserverNode(EventSource, Node):
         return {"estimate": self._estimate(t_ns), **self.take_events(t_ns)}
 
 
-class ControllerNode(Node):
+class ControllerNode(EventSource, Node):
     """Feedback about the planned trajectory: continuous control of the relaxed model.
 
-    Inputs: ``estimate`` (``/observer/estimate``), ``trajectory`` (``/planner/trajectory``).
+    Inputs: ``estimate`` (``/observer/estimate``), ``trajectory`` (``/planner/trajectory``),
+    and the commands the modulator sent (``thrusters``, ``wheel``: ``/cmd/*``, optional).
     Outputs: ``request`` (``/controller/request``) and the ``reference`` being tracked
     (``/controller/reference``).
+
+    Two optional methods of a controller are used when it has them:
+
+    - ``sent(t, on, tau)``: each new command of the modulator (valves ``on``, bool, shape
+      (n,); wheel torque ``tau`` [N m]; sent at ``t`` [s] and held since) is handed to it
+      before its next step, so that it can account for what was really commanded (e.g. the
+      impulse a modulator still owes, :mod:`flatfloor.control.tracker`);
+    - ``handover(previous)``: a controller built for a new trajectory is given the one it
+      replaces, to carry over what it has learnt (a disturbance estimate, …).
 
     Parameters
     ----------
@@ -249,10 +260,14 @@ class ControllerNode(Node):
     inputs = {
         "estimate": Port(topics.OBSERVER_ESTIMATE, StateEstimate),
         "trajectory": Port(topics.PLANNER_TRAJECTORY, PlannedTrajectory),
+        "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand, optional=True),
+        "wheel": Port(topics.CMD_WHEEL, WheelCommand, optional=True),
     }
     outputs = {
         "request": Port(topics.CONTROLLER_REQUEST, ControlRequest),
         "reference": Port(topics.CONTROLLER_REFERENCE, ReferenceState),
+        "health": Port(topics.CONTROLLER_THRUSTER_HEALTH, ThrusterHealth),
+        "events": EventSource.events_port("controller"),
     }
 
     def __init__(
@@ -274,6 +289,9 @@ class ControllerNode(Node):
         self._traj_msg: PlannedTrajectory | None = None
         self.controller: Controller | None = None
         self.trajectory: Trajectory | None = None
+        self._cmd: ThrusterCommand | None = None
+        self._usable: NDArray[np.bool_] | None = None
+        self.reset_events()
         return {}
 
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
@@ -281,11 +299,23 @@ class ControllerNode(Node):
         if isinstance(msg, PlannedTrajectory) and msg is not self._traj_msg:
             self._traj_msg = msg
             self.trajectory = message_trajectory(msg)
+            previous = self.controller
             pre = getattr(self, "_prebuilt", None)
             if pre is not None and pre[0] is msg:
                 self.controller, self._prebuilt = pre[1], None
             else:
                 self.controller = self.make_controller(self.trajectory)
+            handover = getattr(self.controller, "handover", None)
+            if previous is not None and callable(handover):
+                handover(previous)
+        cmd = inputs.get("thrusters")
+        if isinstance(cmd, ThrusterCommand) and cmd is not self._cmd and cmd.stamp_ns <= t_ns:
+            self._cmd = cmd
+            sent = getattr(self.controller, "sent", None)
+            if callable(sent):
+                wheel = inputs.get("wheel")
+                tau = float(wheel.torque) if isinstance(wheel, WheelCommand) else 0.0
+                sent(cmd.stamp_ns / NS_PER_S, np.asarray(cmd.on, dtype=bool), tau)
         est = inputs.get("estimate")
         if self.controller is None or self.trajectory is None or not isinstance(
             est, StateEstimate
@@ -304,7 +334,19 @@ class ControllerNode(Node):
             tt = min(t, self.trajectory.tf)
             x_ref, u_ref = self.trajectory.state(tt), self.trajectory.input(tt)
         ref = ReferenceState(t_ns, np.asarray(x_ref), np.asarray(u_ref))
-        return {"request": ControlRequest(t_ns, u), "reference": ref}
+        out: dict[str, Message] = {"request": ControlRequest(t_ns, u), "reference": ref}
+        faults = getattr(self.controller, "faults", None)
+        if isinstance(faults, list):
+            for when, what in faults:
+                self.report(int(round(float(when) * NS_PER_S)), str(what))
+            faults.clear()
+        usable = getattr(self.controller, "usable", None)
+        if usable is not None:
+            mask = np.array(usable, dtype=bool).reshape(-1)
+            if self._usable is None or not np.array_equal(mask, self._usable):
+                self._usable = mask
+                out["health"] = ThrusterHealth(t_ns, mask.copy())
+        return {**out, **self.take_events(t_ns)}
 
 
 class ModulatorNode(Node):
@@ -315,7 +357,10 @@ class ModulatorNode(Node):
     for one period. The wheel torque passes through, clipped to its limit.
 
     Input ``request`` (``/controller/request``); outputs ``thrusters`` (``/cmd/thrusters``)
-    and ``wheel`` (``/cmd/wheel``).
+    and ``wheel`` (``/cmd/wheel``). A thruster the controller no longer uses (``health``,
+    ``/controller/thruster_health``, optional) is never opened: a modulator with a
+    ``disable(i)`` method (the wrench Σ∆) is told, and re-allocates among the others; for
+    any other its request is zeroed.
 
     Parameters
     ----------
@@ -327,7 +372,8 @@ class ModulatorNode(Node):
     """
 
     name = "modulator"
-    inputs = {"request": Port(topics.CONTROLLER_REQUEST, ControlRequest)}
+    inputs = {"request": Port(topics.CONTROLLER_REQUEST, ControlRequest),
+              "health": Port(topics.CONTROLLER_THRUSTER_HEALTH, ThrusterHealth, optional=True)}
     outputs = {
         "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand),
         "wheel": Port(topics.CMD_WHEEL, WheelCommand),
@@ -344,9 +390,15 @@ class ModulatorNode(Node):
         self.allocate = allocate
         self.platform = platform
         self.period_ns = period_ns
+        attach = getattr(modulator, "attach", None)
+        if callable(attach):  # a modulator that allocates itself is given the geometry
+            attach(platform)
+        self._modulate = getattr(modulator, "modulate", None)
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.modulator.reset()
+        self._health: ThrusterHealth | None = None
+        self._usable = np.ones(self.platform.n_thrusters, dtype=bool)
         n = self.platform.n_thrusters
         return {
             "thrusters": ThrusterCommand(t_ns, np.zeros(n, dtype=bool)),
@@ -356,17 +408,34 @@ class ModulatorNode(Node):
     def step(self, t_ns: int, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
         req = inputs.get("request")
         n = self.platform.n_thrusters
+        health = inputs.get("health")
+        if isinstance(health, ThrusterHealth) and health is not self._health:
+            self._health = health
+            mask = np.asarray(health.usable, dtype=bool).reshape(-1)
+            if mask.shape == (n,):
+                disable = getattr(self.modulator, "disable", None)
+                for i in np.flatnonzero(self._usable & ~mask):
+                    if callable(disable):
+                        disable(int(i))
+                self._usable = self._usable & mask
         if not isinstance(req, ControlRequest):
             on = np.zeros(n, dtype=bool)
             tau = 0.0
+        elif callable(self._modulate):
+            what = f"modulator.type: {type(self.modulator).__name__}.modulate"
+            on_raw, tau_raw = self._modulate(t_ns / NS_PER_S, np.asarray(req.u, dtype=float))
+            on = _checked(on_raw, (n,), what, bool)
+            lim = self.platform.wheel_torque_limit
+            tau = float(min(max(float(_checked(tau_raw, (), what)), -lim), lim))
         else:
             u = self.allocate(req.u)
             on = _checked(
-                self.modulator.step(t_ns / NS_PER_S, u[1:]),
+                self.modulator.step(t_ns / NS_PER_S, np.where(self._usable, u[1:], 0.0)),
                 (n,),
                 f"modulator.type: {type(self.modulator).__name__}.step",
                 bool,
             )
             lim = self.platform.wheel_torque_limit
             tau = float(min(max(u[0], -lim), lim))
+        on = on & self._usable
         return {"thrusters": ThrusterCommand(t_ns, on), "wheel": WheelCommand(t_ns, tau)}

@@ -261,6 +261,8 @@ class TVLQR:
     hold_input : ndarray, shape (nu,) — the input there (zero for a rest state)
     hold_gain : ndarray, shape (nu, 7) — the infinite-horizon gain about the hold state
     hold_cost : ndarray, shape (7, 7) — its cost-to-go (the default Q_f)
+    input_map : ndarray, shape (nu, m), or None — the gains act on m design inputs v, and
+        the feedback is u = T v (:func:`design`); None: on u itself (T = I, m = nu)
     """
 
     def __init__(
@@ -277,6 +279,7 @@ class TVLQR:
         hold_cost: Array,
         tick_states: Array | None = None,
         tick_inputs: Array | None = None,
+        input_map: Array | None = None,
     ) -> None:
         self.trajectory = trajectory
         self.platform = platform
@@ -288,11 +291,12 @@ class TVLQR:
         self.hold_input = hold_input
         self.hold_gain = hold_gain
         self.hold_cost = hold_cost
+        self.input_map = input_map
         # the reference at the ticks (where step is normally called), evaluated once
         self._tick_x = trajectory.state(times) if tick_states is None else tick_states
         self._tick_u = trajectory.input(times) if tick_inputs is None else tick_inputs
         for arr in (times, gains, hold_state, hold_input, hold_gain, hold_cost, self._tick_x,
-                    self._tick_u):
+                    self._tick_u, *(() if input_map is None else (input_map,))):
             arr.setflags(write=False)
         self._t0 = float(times[0])
         self._m = int(times.size)
@@ -305,7 +309,8 @@ class TVLQR:
         return min(max(k, 0), self._m)
 
     def reference(self, t: float) -> tuple[Array, Array, Array]:
-        """(x_ref, u_ref, K) used at time t: shapes (7,), (nu,), (nu, 7)."""
+        """(x_ref, u_ref, K) used at time t: shapes (7,), (nu,), (m, 7) (m = nu without an
+        :attr:`input_map`)."""
         k = self.tick(t)
         if k >= self._m:
             return self.hold_state, self.hold_input, self.hold_gain
@@ -324,12 +329,13 @@ class TVLQR:
 
         Returns
         -------
-        ndarray, shape (nu,) — u = u_ref(t) − K(t)·(x̂ ⊖ x_ref(t)) = [τ, f_0 … f_{n-1}]
-        [N m, N …]; thruster forces may be negative or above their thrust (the allocation
-        and the modulator deal with that).
+        ndarray, shape (nu,) — u = u_ref(t) − T K(t)·(x̂ ⊖ x_ref(t)) = [τ, f_0 … f_{n-1}]
+        [N m, N …] (T the :attr:`input_map`, or I); thruster forces may be negative or
+        above their thrust (the allocation and the modulator deal with that).
         """
         x_ref, u_ref, k = self.reference(t)
-        return u_ref - k @ diff(x_hat, x_ref)
+        v = k @ diff(x_hat, x_ref)
+        return u_ref - (v if self.input_map is None else self.input_map @ v)
 
     def reset(self) -> None:
         """No state: the controller is a pure function of (t, x̂). Present for the node API."""
@@ -364,19 +370,55 @@ def tvlqr(
     """
     cfg = builtin_settings(TVLQRConfig, cfg)
     h = float(period_s) if period_s is not None else 1.0 / cfg.rate
+    return design(trajectory, platform, lqr_weights(platform, cfg), h)
+
+
+def design(
+    trajectory: Trajectory,
+    platform: Platform,
+    weights: LqrWeights,
+    period_s: float,
+    input_map: ArrayLike | None = None,
+) -> TVLQR:
+    """The time-varying LQR about a plan for given weights (what :func:`tvlqr` builds).
+
+    Parameters
+    ----------
+    trajectory : the plan (relaxed model: continuous thrusters)
+    platform : the controller's model of the platform
+    weights : Q, R (over the design inputs) and Q_f
+    period_s : controller period h [s]
+    input_map : shape (nu, m) — T: the gains are designed for m inputs v with u = T v
+        (B becomes B T), e.g. a body wrench instead of the n thruster forces; default I
+
+    Raises
+    ------
+    ValueError : the trajectory's input size is not the platform's, R or T have the wrong
+        size, or the period is not positive.
+    """
+    h = float(period_s)
     if not h > 0 or not math.isfinite(h):
         raise ValueError(f"the controller period must be positive, got {period_s!r}")
     if trajectory.nu != platform.nu:
         raise ValueError(
             f"the trajectory has {trajectory.nu} inputs, the platform {platform.nu}"
         )
-    w = lqr_weights(platform, cfg)
-    q, r = np.diag(w.q), np.diag(w.r)
+    t_map = None if input_map is None else np.array(input_map, dtype=float)
+    m_in = platform.nu if t_map is None else t_map.shape[1]
+    if t_map is not None and t_map.shape != (platform.nu, m_in):
+        raise ValueError(f"the input map must have {platform.nu} rows, got {t_map.shape}")
+    if weights.r.shape != (m_in,):
+        raise ValueError(f"R must have {m_in} entries, got {weights.r.shape[0]}")
+    q, r = np.diag(weights.q), np.diag(weights.r)
+
+    def mapped(b: Array) -> Array:
+        return b if t_map is None else b @ t_map
 
     # the hold about the final state: infinite-horizon discrete LQR
     x_f = np.array(trajectory.x[-1], dtype=float)
     u_f = np.zeros(platform.nu) if is_rest(x_f) else np.array(trajectory.u[-1], dtype=float)
     a_f, b_f = discretise(*jacobians(x_f, u_f, platform), h)
+    b_f = mapped(b_f)
     p_hold = scipy.linalg.solve_discrete_are(a_f, b_f, q, r)
     p_hold = 0.5 * (p_hold + p_hold.T)
     k_hold = _gain(a_f, b_f, p_hold, r)
@@ -391,6 +433,7 @@ def tvlqr(
     for k in range(m):
         a_c[k], b_c[k] = jacobians(xs[k], us[k], platform)
     a_d, b_d = discretise(a_c, b_c, h)
-    p_final = np.diag(w.qf) if w.qf is not None else p_hold
-    gains, _ = riccati_backward(a_d, b_d, q, r, p_final)
-    return TVLQR(trajectory, platform, h, times, gains, w, x_f, u_f, k_hold, p_hold, xs, us)
+    p_final = np.diag(weights.qf) if weights.qf is not None else p_hold
+    gains, _ = riccati_backward(a_d, mapped(b_d), q, r, p_final)
+    return TVLQR(trajectory, platform, h, times, gains, weights, x_f, u_f, k_hold, p_hold, xs,
+                 us, t_map)

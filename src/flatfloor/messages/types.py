@@ -115,6 +115,27 @@ class ThrusterCommand(Message):
     on: NDArray[np.bool_]
 
 
+@message("flatfloor_msgs/ThrusterHealth", topics.CONTROLLER_THRUSTER_HEALTH, {"usable": ("n",)})
+@dataclass(frozen=True, slots=True)
+class ThrusterHealth(Message):
+    """Which thrusters the tracker uses, shape (n,): False for one it found failed and no
+    longer commands (published by the controller when it changes)."""
+
+    usable: NDArray[np.bool_]
+
+    def to_ros(self) -> dict[str, object]:
+        """The ``flatfloor_msgs/ThrusterHealth`` fields."""
+        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+        return {"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": "base_link"},
+                "usable": np.asarray(self.usable, dtype=bool).tolist()}
+
+    @classmethod
+    def from_ros(cls, r: Any) -> ThrusterHealth:
+        """From the decoded ``flatfloor_msgs/ThrusterHealth`` fields."""
+        stamp = int(r.header.stamp.sec) * 1_000_000_000 + int(r.header.stamp.nanosec)
+        return cls(stamp, np.array(r.usable, dtype=bool).reshape(-1))
+
+
 @message("flatfloor_msgs/WheelCommand", topics.CMD_WHEEL, {"torque": ()})
 @dataclass(frozen=True, slots=True)
 class WheelCommand(Message):

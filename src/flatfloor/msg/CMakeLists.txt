@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "StateEstimate.msg"
   "MocapPose.msg"
   "ThrusterCommand.msg"
+  "ThrusterHealth.msg"
   "WheelCommand.msg"
   "ControlRequest.msg"
   "Reference.msg"

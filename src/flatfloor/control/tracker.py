@@ -1,0 +1,420 @@
+"""The default tracker: a time-varying LQR that spends gas only where it lowers the error
+(docs/design.md §4, "The default tracker").
+
+A binary thruster gives its impulse in pulses of f̄ h (1 N s: 4.4 mm/s on the ESA
+platform), and cold gas is what limits a run on a floating platform. Three things make a
+tracker of the paper's kind spend many times the least impulse that its plan needs
+(``impulse_lower_bound_Ns``), and this controller removes each:
+
+- **The heading steered by thruster couples.** With the wheel first (``wheel_first``), the
+  LQR is designed on the inputs v = (τ_w, F_x, F_y, τ_T) — wheel torque, body force and the
+  thrusters' torque — mapped to the thrusters by u = T v, T = diag(1, W⁺) (W the thruster
+  columns of :attr:`~flatfloor.model.platform.Platform.wrench_matrix`, W⁺ its
+  pseudo-inverse), with the thrusters' torque priced by ``max_thruster_torque`` [N m]
+  (Bryson): the wheel turns the platform, and the thrusters' torque serves only to unload
+  the wheel, which the LQR does as the wheel speed drifts from the plan's own wheel profile
+  (the plan's momentum need is its reference). The price of the wheel's speed error,
+  ``max_wheel_speed_error``, sets how early.
+- **A stiff loop against a steady floor.** The floor's slope pushes with a force that
+  changes slowly along the path; a stiff position loop holds against it by firing on every
+  bit of noise. A disturbance observer estimates the world-frame force d_F [N] and the body
+  torque d_τ [N m] that the commands actually sent do not explain, ::
+
+      d ← d + (h / T_d) (m (v̂_k − v̂_{k−1}) / h − F_sent, I (ω̂_k − ω̂_{k−1}) / h − τ_sent − d)
+
+  (a first-order filter of the unexplained acceleration over T_d =
+  ``disturbance_time_constant``, ``disturbance_torque_time_constant``), and the controller
+  feeds −d forward (the force to the thrusters, the torque to the wheel). That is integral
+  action that cannot wind up: it estimates a force, not an integral of the error, and the
+  feedback can be soft on the velocity (10 cm/s instead of 5 cm/s).
+- **The same pulse corrected twice.** A Σ∆ modulator keeps the impulse it still owes and
+  gives it later; the feedback sees the state that impulse has not yet made and asks for it
+  again. The controller counts what it asked for against what the modulator sent
+  (``sent``, fed by the controller node from ``/cmd/*``) and feeds back the state the owed
+  impulse will give, ``v̂ + e_F / m``, ``ω̂ + e_τ / I`` (``owed_impulse``); an owed impulse
+  that is never sent fades over ``owed_impulse_time_constant``.
+
+A thruster that gives no thrust when commanded is found from the same residuals
+(:class:`ThrusterMonitor`, ``fault_detection``): it is then isolated — the tracker
+re-designs its gains and its feedforward on the thrusters left, and publishes which ones
+it uses (``usable``, carried by the controller node on ``/controller/thruster_health``, so
+that the modulator stops opening that valve) — and the controller node logs an event.
+
+What it gives, against the paper's tracker on the same plants and seeds, is in
+benchmarks/RESULTS.md ("Tracker: accuracy against gas"); the default weights come from the
+sweeps there.
+
+The controller reads only its estimates, the commands sent and its own ``platform:`` model,
+never the plant's truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from flatfloor.config import ControllerBase, TrackerConfig, builtin_settings
+from flatfloor.control.trajectory import Trajectory
+from flatfloor.control.tvlqr import TVLQR, LqrWeights, design
+from flatfloor.model.platform import NX, Platform
+
+Array = NDArray[np.float64]
+
+
+def wrench_map(platform: Platform, usable: ArrayLike | None = None) -> Array:
+    """T = diag(1, W⁺), shape (1 + n, 4): (τ_w, F_x, F_y, τ_T) → [τ_w, f_0 … f_{n-1}], the
+    least-norm thruster forces that give a body wrench (W⁺ the pseudo-inverse of the thruster
+    columns of the wrench matrix, of the ``usable`` thrusters only: the others get 0).
+
+    Raises
+    ------
+    ValueError : the thrusters cannot give every body wrench (rank of W below 3).
+    """
+    w = np.asarray(platform.wrench_matrix[:, 1:], dtype=float)
+    if usable is not None:
+        w = w * np.asarray(usable, dtype=bool)
+    if np.linalg.matrix_rank(w) < 3:
+        raise ValueError("wheel_first needs thrusters that can give any body force and torque")
+    t = np.zeros((platform.nu, 4))
+    t[0, 0] = 1.0
+    t[1:, 1:] = np.linalg.pinv(w)
+    return t
+
+
+def tracker_weights(platform: Platform, cfg: TrackerConfig) -> LqrWeights:
+    """Q, R and Q_f of the tracker: the given diagonals, else Bryson's rule.
+
+    R is over (τ_w, F_x, F_y, τ_T) with ``wheel_first``, else over [τ_w, f_0 … f_{n-1}].
+
+    Raises
+    ------
+    ValueError : a diagonal of the wrong length, or a zero entry of R.
+    """
+    thrust = float(np.max(platform.forces))
+    force = cfg.max_thrust if cfg.max_thrust is not None else thrust
+    torque = cfg.max_wheel_torque if cfg.max_wheel_torque is not None else (
+        platform.wheel_torque_limit)
+    pos, vel = cfg.max_position_error, cfg.max_velocity_error
+    ang = math.radians(cfg.max_heading_error_deg)
+    rate = math.radians(cfg.max_angular_rate_error_deg)
+    bryson_q = 1.0 / np.array([pos, pos, ang, vel, vel, rate, cfg.max_wheel_speed_error]) ** 2
+    if cfg.wheel_first:
+        scales = [torque, force, force, cfg.max_thruster_torque]
+    else:
+        scales = [torque, *([force] * platform.n_thrusters)]
+    bryson_r = 1.0 / np.array(scales) ** 2
+
+    def diagonal(value: list[float] | None, n: int, key: str, default: Array) -> Array:
+        if value is None:
+            return default
+        if len(value) != n:
+            raise ValueError(f"controller.{key}: expected {n} values, got {len(value)}")
+        return np.array(value, dtype=float)
+
+    q = diagonal(cfg.q, NX, "q", bryson_q)
+    r = diagonal(cfg.r, bryson_r.size, "r", bryson_r)
+    if np.any(r <= 0):
+        raise ValueError("controller.r: every entry must be positive (R must be invertible)")
+    qf = diagonal(cfg.qf, NX, "qf", np.array([])) if cfg.qf is not None else None
+    return LqrWeights(q=q, r=r, qf=qf)
+
+
+class Tracker:
+    """The default tracker (see the module documentation); build it with
+    :meth:`from_config`.
+
+    Parameters
+    ----------
+    lqr : the time-varying LQR about the plan (designed on the wrench with ``wheel_first``)
+    cfg : the ``controller:`` settings
+
+    Attributes
+    ----------
+    disturbance : ndarray, shape (3,) — estimated world-frame force [N, N] and body torque
+        [N m] on the platform that the commands do not explain
+    owed : ndarray, shape (3,) — impulse asked for and not yet sent: world-frame force
+        [N s, N s] and body torque [N m s]
+    usable : ndarray, shape (n,), bool — the thrusters the tracker uses (False: found failed)
+    faults : list of (t [s], what) — thrusters found failed and isolated, for the node to
+        log (it empties the list)
+    """
+
+    def __init__(self, lqr: TVLQR, cfg: TrackerConfig) -> None:
+        self.lqr = lqr
+        self.cfg = cfg
+        self.platform = lqr.platform
+        self.trajectory = lqr.trajectory
+        self.period_s = lqr.period_s
+        p = self.platform
+        self.usable = np.ones(p.n_thrusters, dtype=bool)
+        self._ff = wrench_map(p)  # the feedforward of a body wrench, whatever the design
+        self._thrust_wrench = np.asarray(p.wrench_matrix[:, 1:] * p.forces, dtype=float)
+        self._w = np.asarray(p.wrench_matrix, dtype=float)
+        self._inertia = np.array([p.mass, p.mass, p.inertia])
+        self.faults: list[tuple[float, str]] = []
+        self.reset()
+
+    @classmethod
+    def from_config(
+        cls,
+        trajectory: Trajectory,
+        platform: Platform,
+        cfg: ControllerBase | None = None,
+        period_s: float | None = None,
+    ) -> Tracker:
+        """Design the tracker about a plan.
+
+        Parameters
+        ----------
+        trajectory : the plan (relaxed model)
+        platform : the controller's model of the platform
+        cfg : ``controller:`` settings, a :class:`~flatfloor.config.TrackerConfig` (default
+            its defaults; a plug-in derived from :class:`Tracker`: its ``params``)
+        period_s : controller period h [s]; default 1 / ``cfg.rate``
+
+        Raises
+        ------
+        ValueError : a weight diagonal of the wrong length, a period that is not positive,
+            or a thruster layout that cannot give every wrench (with ``wheel_first``).
+        """
+        cfg = builtin_settings(TrackerConfig, cfg)
+        h = float(period_s) if period_s is not None else 1.0 / cfg.rate
+        weights = tracker_weights(platform, cfg)
+        t_map = wrench_map(platform) if cfg.wheel_first else None
+        return cls(design(trajectory, platform, weights, h, t_map), cfg)
+
+    def isolate(self, index: int, t: float, why: str = "") -> None:
+        """Stop using thruster ``index``: re-design the gains and the feedforward on the
+        thrusters left (``usable``) and record the fault in :attr:`faults`.
+
+        Raises
+        ------
+        ValueError : the thrusters left cannot give every body wrench.
+        """
+        usable = self.usable.copy()
+        usable[index] = False
+        p, lqr = self.platform, self.lqr
+        if self.cfg.wheel_first:
+            t_map = wrench_map(p, usable)
+        else:
+            t_map = np.diag(np.concatenate(([1.0], usable.astype(float))))
+        self._ff = wrench_map(p, usable)
+        self.lqr = design(self.trajectory, p, lqr.weights, self.period_s, t_map)
+        self.usable = usable
+        if self.monitor is not None:
+            self.monitor.forget(index)
+        self.faults.append((t, f"thruster {index} found failed{why}: isolated, the "
+                               f"gains re-designed on the {int(usable.sum())} left"))
+
+    # ------------------------------------------------------------------ the role's methods
+
+    def reset(self) -> None:
+        """Forget the disturbance, the owed impulse and what the fault monitor has seen
+        (thrusters isolated stay isolated)."""
+        self.disturbance = np.zeros(3)
+        self.owed = np.zeros(3)
+        self._last: tuple[float, Array, Array] | None = None  # (t, x̂, wrench asked, world)
+        self._sent: Array | None = None  # wrench sent over the last period, world frame
+        self._sent_on = np.zeros(self.platform.n_thrusters, dtype=bool)
+        self.monitor = (ThrusterMonitor(self.platform, self.period_s)
+                        if self.cfg.fault_detection else None)
+
+    def handover(self, previous: object) -> None:
+        """Carry over what the tracker this one replaces (a new trajectory) has learnt: the
+        disturbance, the owed impulse, the fault monitor and the thrusters isolated."""
+        if isinstance(previous, Tracker):
+            self.disturbance = previous.disturbance.copy()
+            self.owed = previous.owed.copy()
+            self._last, self._sent = previous._last, previous._sent
+            self._sent_on = previous._sent_on
+            self.monitor = previous.monitor
+            for i in np.flatnonzero(~previous.usable):
+                self.isolate(int(i), previous._last[0] if previous._last else 0.0)
+            self.faults.clear()  # the previous tracker reported them
+
+    def reference(self, t: float) -> tuple[Array, Array, Array]:
+        """(x_ref, u_ref, K) at time t (see :meth:`TVLQR.reference`)."""
+        return self.lqr.reference(t)
+
+    def sent(self, t: float, on: ArrayLike, tau: float) -> None:
+        """The command the modulator sent at ``t`` [s]: valves ``on`` (bool, shape (n,)) and
+        wheel torque ``tau`` [N m]. It is what the tracker's last request became."""
+        if self._last is None:
+            return
+        lim = self.platform.wheel_torque_limit
+        self._sent_on = np.asarray(on, dtype=bool) & self.usable
+        body = self._thrust_wrench @ self._sent_on.astype(float)
+        body[2] += self._w[2, 0] * min(max(float(tau), -lim), lim)
+        theta = float(self._last[1][2])
+        self._sent = _to_world(theta, body)
+        if self.cfg.owed_impulse:
+            self.owed += (self._last[2] - self._sent) * self.period_s
+            self.owed *= math.exp(-self.period_s / self.cfg.owed_impulse_time_constant)
+
+    def step(self, t: float, x_hat: ArrayLike) -> Array:
+        """The relaxed-model control to hold over [t, t + h).
+
+        Parameters
+        ----------
+        t : time [s]
+        x_hat : shape (7,) — state estimate [m, m, rad, m/s, m/s, rad/s, rad/s]
+
+        Returns
+        -------
+        ndarray, shape (1 + n,) — [τ, f_0 … f_{n-1}] [N m, N …], signed: the modulator
+        turns it into valves.
+        """
+        x = np.array(x_hat, dtype=float)
+        self._observe(t, x)
+        x_fb = x.copy()
+        if self.cfg.owed_impulse:
+            x_fb[3:6] += self.owed / self._inertia
+        u = self.lqr.step(t, x_fb)
+        d = self.disturbance
+        c, s = math.cos(x[2]), math.sin(x[2])
+        body_force = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+        u = u - self._ff @ np.array([-d[2], body_force[0], body_force[1], 0.0])
+        lim = self.platform.wheel_torque_limit
+        asked = self._w @ u
+        asked[2] = asked[2] + self._w[2, 0] * (min(max(u[0], -lim), lim) - u[0])
+        self._last = (t, x, _to_world(float(x[2]), asked))
+        return u
+
+    # ------------------------------------------------------------------ internals
+
+    def _observe(self, t: float, x: Array) -> None:
+        """Update the disturbance estimate from the estimate's change over the last period
+        and the wrench sent over it."""
+        if self._last is None or self._sent is None:
+            return
+        t0, x0, _ = self._last
+        dt = t - t0
+        if not dt > 0:
+            return
+        unexplained = self._inertia * (x[3:6] - x0[3:6]) / dt - self._sent
+        if self.monitor is not None:
+            residual = unexplained - self.disturbance
+            c, s = math.cos(x0[2]), math.sin(x0[2])
+            body = np.array([c * residual[0] + s * residual[1],
+                             -s * residual[0] + c * residual[1], residual[2]])
+            found = self.monitor.update(body, self._sent_on, self.usable)
+            if found is not None and self.usable.sum() > 1:
+                share = 100.0 * max(0.0, 1.0 - float(self.monitor.deficit[found]))
+                try:
+                    self.isolate(found, t, f" (it gave {share:.0f} % of its thrust)")
+                except ValueError:  # the others cannot replace it: keep it, say so
+                    self.monitor.forget(found)
+                    self.faults.append((t, f"thruster {found} found failed, but the others "
+                                           "cannot give every wrench: it is kept"))
+        for axes, tc in ((slice(0, 2), self.cfg.disturbance_time_constant),
+                         (slice(2, 3), self.cfg.disturbance_torque_time_constant)):
+            if tc > 0:
+                gain = min(1.0, dt / tc)
+                self.disturbance[axes] += gain * (unexplained[axes] - self.disturbance[axes])
+
+
+class ThrusterMonitor:
+    """Finds a thruster that does not push when it is commanded (a failed valve or nozzle).
+
+    Each period it is given the residual body wrench r_k [N, N, N m] (the acceleration the
+    estimate shows, less what the commands sent and the estimated disturbance explain) and
+    the valves that were open over that period. Over a sliding window of ``window_s`` the
+    residual impulse y = Σ r_k h is regressed on each thruster's commanded impulse
+    φ_i = Σ on_i f̄_i w_i h (w_i its body wrench per newton, the torque scaled by
+    1 / ``torque_scale`` so that force and torque weigh alike): y ≈ −Σ δ_i φ_i, δ_i the
+    fraction of its thrust that thruster i did not give. The normal equations are summed with
+    a forgetting time of ``memory_s``; a thruster whose δ_i exceeds ``threshold``, with
+    ``min_pulses`` pulses' worth of evidence and a score (the drop in the residuals' squared
+    sum were it missing, over their mean square) above ``min_score``, is reported. The
+    thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"): no
+    healthy thruster of its runs came above a score of 21. The floor's force changes along
+    the path faster than the disturbance observer follows, about 1 N s of residual impulse a
+    second on that plant, so a failed thruster is found once it has been commanded a few
+    times: within 2 s when the tracker needs it, later when it is seldom used (its failure
+    then costs little).
+
+    The window spans the estimator's lag (a pulse that did not happen fades out of the
+    estimate over a few periods), the torque tells apart two thrusters that push the same
+    way from opposite sides.
+
+    Parameters
+    ----------
+    platform : the controller's model (thruster forces and wrench columns)
+    period_s : controller period h [s]
+    """
+
+    def __init__(
+        self,
+        platform: Platform,
+        period_s: float,
+        window_s: float = 1.0,
+        memory_s: float = 3.0,
+        threshold: float = 0.7,
+        min_pulses: float = 2.0,
+        min_score: float = 24.0,
+        torque_scale: float = 1.0,
+    ) -> None:
+        self.h = float(period_s)
+        n = platform.n_thrusters
+        scale = np.array([1.0, 1.0, 1.0 / torque_scale])
+        self._columns = (np.asarray(platform.wrench_matrix[:, 1:], dtype=float)
+                         * np.asarray(platform.forces, dtype=float) * self.h) * scale[:, None]
+        self._scale = scale
+        self._window = max(1, round(window_s / self.h))
+        self._forget = math.exp(-self.h / memory_s)
+        self.threshold = float(threshold)
+        pulse = float(np.mean(np.linalg.norm(self._columns, axis=0)))
+        self._evidence = min_pulses * self._window * pulse**2
+        self._residuals: list[Array] = []
+        self._commands: list[Array] = []
+        self._s = np.zeros(n)
+        self._q = np.zeros(n)
+        self._noise = 0.0
+        self._count = 0.0
+        self.min_score = float(min_score)
+        self.deficit = np.zeros(n)
+        """Estimated fraction of each thruster's thrust missing [-]."""
+        self.score = np.zeros(n)
+        """How much better the residuals fit with that thruster missing, in units of their
+        own variance [-] (a χ² statistic of one degree of freedom)."""
+
+    def update(self, residual: Array, on: Array, usable: Array) -> int | None:
+        """Add one period: ``residual`` body wrench, shape (3,) [N, N, N m]; ``on`` the
+        valves open over it, shape (n,). Returns the index of a thruster found failed
+        (among ``usable``), or None."""
+        self._residuals.append(np.asarray(residual, dtype=float) * self._scale * self.h)
+        self._commands.append(np.asarray(on, dtype=float) * usable)
+        if len(self._residuals) > self._window:
+            del self._residuals[0], self._commands[0]
+        y = np.sum(self._residuals, axis=0)
+        phi = self._columns * np.sum(self._commands, axis=0)  # (3, n)
+        f = self._forget
+        self._s = f * self._s + phi.T @ y  # Σ φ_iᵀ y
+        self._q = f * self._q + np.einsum("ij,ij->j", phi, phi)  # Σ |φ_i|²
+        self._noise = self._forget * self._noise + float(y @ y)
+        self._count = self._forget * self._count + 1.0
+        seen = usable & (self._q > 0)
+        self.deficit[:] = 0.0
+        self.deficit[seen] = -self._s[seen] / self._q[seen]
+        sigma2 = max(self._noise / self._count, 1e-12)
+        self.score[:] = 0.0
+        self.score[seen] = self._s[seen] ** 2 / (self._q[seen] * sigma2)
+        found = np.flatnonzero(seen & (self.deficit > self.threshold)
+                               & (self._q >= self._evidence) & (self.score > self.min_score))
+        if found.size == 0:
+            return None
+        return int(found[np.argmax(self.score[found])])
+
+    def forget(self, index: int) -> None:
+        """Drop thruster ``index`` from the regression (it has been isolated)."""
+        self._s[index] = self._q[index] = 0.0
+        for c in self._commands:
+            c[index] = 0.0
+
+
+def _to_world(theta: float, body: Array) -> Array:
+    """A body wrench (F_x, F_y, τ) with the force turned into the world frame."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([c * body[0] - s * body[1], s * body[0] + c * body[1], body[2]])
