@@ -1,8 +1,8 @@
 # A tracker tuned like the paper's (Bredenbeck et al., section "Finding and Following Optimal
 # Trajectories"): a time-varying LQR with soft weights, a Σ∆ modulator and a Kalman filter,
-# at 10 Hz. Only the controller's weights differ from flatfloor's defaults; the modulator
-# (sigma_delta, 0.1 s / 0.2 s minimum valve on / off times) and the observer (Kalman filter)
-# are the defaults, which are the paper's choices.
+# at 10 Hz: the controller and the modulator are named here (flatfloor's defaults are its own
+# tracker and the wrench Σ∆, docs/design.md §4); the observer (Kalman filter) and the valves'
+# 0.1 s / 0.2 s minimum on / off times are the defaults, which are the paper's choices.
 #
 # Use it with the hardware plant, as the paper flew its platform:
 #   flatfloor run line --config configs/paper_hardware.yaml --config configs/paper_tracker.yaml
@@ -36,3 +36,7 @@ controller:
   #     per cent to spare (6 puts the circle at 2.00×): a position stiffness of 2.7 N/m.
   # See benchmarks/RESULTS.md, "Hardware reproduction", for the runs behind both factors.
   r: [1.0, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
+
+# the paper's Σ∆ modulator: per thruster, a valve opens when half a pulse is owed
+modulator:
+  type: sigma_delta

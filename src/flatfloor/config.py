@@ -542,6 +542,20 @@ class TrackerConfig(ControllerBase):
         True, description="find a thruster that gives no thrust when commanded, isolate it "
         "and re-design the gains on the others"
     )
+    replan_horizon: NonNegative = Field(
+        5.0, description="receding-horizon re-planning: plan from the estimate to the "
+        "mission plan's state this far ahead [s], and track that; 0 turns it off"
+    )
+    replan_lead: NonNegative = Field(
+        0.05, description="re-planning: re-plan when the platform is this far ahead of the "
+        "plan along its path [m]; 0: at every replan_period"
+    )
+    replan_period: Positive = Field(
+        1.0, description="re-planning: least time between two re-plans [s]"
+    )
+    replan_knots: Annotated[int, Field(strict=True, ge=3, le=201)] = Field(
+        11, description="re-planning: collocation knots of each re-plan"
+    )
 
 
 class ControllerPluginConfig(ControllerBase):

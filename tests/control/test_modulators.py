@@ -194,7 +194,8 @@ def test_factory_names_the_key_and_takes_a_class_path():
     with pytest.raises(ConfigError, match="modulator.type: unknown modulator 'numpy:ndarray'"):
         make_modulator(ModulatorPluginConfig(type="numpy:ndarray"), FBAR, H)
     with pytest.raises(ConfigError, match="modulator.type: must be one of "
-                       "'wrench_sigma_delta', 'sigma_delta', 'pwpf', 'pwm', or a plug-in .*did you mean 'sigma_delta'"):
+                       "'wrench_sigma_delta', 'sigma_delta', 'pwpf', 'pwm', or a plug-in "
+                       ".*did you mean 'sigma_delta'"):
         load_config(overrides=["modulator.type=sigma-delta"])
 
 

@@ -19,7 +19,6 @@ from flatfloor.config import (
     ObserverPluginConfig,
     PWMConfig,
     PWPFConfig,
-    SigmaDeltaConfig,
     TrackerConfig,
     TVLQRConfig,
     WrenchSigmaDeltaConfig,
@@ -142,6 +141,7 @@ TODAY_DEFAULTS = {
             "max_thruster_torque": 1.0, "disturbance_time_constant": 5.0,
             "disturbance_torque_time_constant": 5.0, "owed_impulse": True,
             "owed_impulse_time_constant": 5.0, "fault_detection": True,
+            "replan_horizon": 5.0, "replan_lead": 0.05, "replan_period": 1.0, "replan_knots": 11,
         },
         "flatfloor.control.tvlqr:TVLQR": {
             "rate": 10.0, "q": None, "r": None, "qf": None, "max_position_error": 0.02,
@@ -238,8 +238,8 @@ def test_a_plugin_type_has_the_shared_keys_and_free_params(section):
          "modulator.pwpf_on: not a key of modulator type "
          "'flatfloor.control.modulators:SigmaDelta' (it belongs to 'pwpf')"),
         (["modulator.params={a: 1}"],
-         "modulator.params: not a key of modulator type 'wrench_sigma_delta' (it belongs to plug-in "
-         "types 'package.module:Class' / 'path/file.py:Class')"),
+         "modulator.params: not a key of modulator type 'wrench_sigma_delta' (it belongs to "
+         "plug-in types 'package.module:Class' / 'path/file.py:Class')"),
         (["modulator.type=mine.py:Bang", "modulator.pwm_window=2"],
          "modulator.pwm_window: not a key of modulator type 'mine.py:Bang' (it belongs to "
          "'pwm')"),
@@ -318,12 +318,12 @@ def test_the_error_names_the_file_and_the_type_it_names(tmp_path):
     "override, expected",
     [
         ("modulator.type=bang_bang", "--set: modulator.type: must be one of "
-         "'wrench_sigma_delta', 'sigma_delta', 'pwpf', 'pwm', or a plug-in 'package.module:Class' / 'path/file.py:Class' "
-         "(got 'bang_bang')"),
+         "'wrench_sigma_delta', 'sigma_delta', 'pwpf', 'pwm', or a plug-in "
+         "'package.module:Class' / 'path/file.py:Class' (got 'bang_bang')"),
         ("modulator.type=PWM", "did you mean 'pwm'?"),
         ("controller.type=lqr", "--set: controller.type: must be one of "
-         "'flatfloor.control.tracker:Tracker', 'flatfloor.control.tvlqr:TVLQR', or a plug-in 'package.module:Class' / "
-         "'path/file.py:Class' (got 'lqr')"),
+         "'flatfloor.control.tracker:Tracker', 'flatfloor.control.tvlqr:TVLQR', or a plug-in "
+         "'package.module:Class' / 'path/file.py:Class' (got 'lqr')"),
         ("observer.type=kalman", "--set: observer.type: must be "
          "'flatfloor.control.observer:KalmanFilter' or a plug-in"),
         ("observer.type=3", "--set: observer.type: Input should be a valid string (got 3)"),

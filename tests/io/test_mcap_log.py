@@ -37,6 +37,7 @@ EXPECTED_TOPICS = {
     "/planner/path": "nav_msgs/Path",
     "/controller/reference": "flatfloor_msgs/Reference",
     "/controller/request": "flatfloor_msgs/ControlRequest",
+    "/controller/thruster_health": "flatfloor_msgs/ThrusterHealth",
     "/cmd/thrusters": "flatfloor_msgs/ThrusterCommand",
     "/cmd/wheel": "flatfloor_msgs/WheelCommand",
     "/plant/stats": "flatfloor_msgs/PlantStats",

@@ -106,7 +106,8 @@ def test_a_module_from_the_current_directory_and_a_file_path_both_resolve(plugin
         ("controller", "tvlqr", "'tvlqr' is not 'package.module:Class'"),
         ("controller", "missing.py:X", "no such file 'missing.py'"),
         ("observer", "myctrl:Zero", "Zero has no reset(x0, P0, t0)"),
-        ("modulator", "bang_bang", "'bang_bang' is not one of wrench_sigma_delta, sigma_delta, pwpf, pwm"),
+        ("modulator", "bang_bang",
+         "'bang_bang' is not one of wrench_sigma_delta, sigma_delta, pwpf, pwm"),
         ("modulator", "myctrl:Zero", "Zero has no reset()"),
     ],
 )
@@ -238,8 +239,9 @@ def test_a_plugin_given_a_built_in_key_is_a_config_error_naming_the_type():
     with pytest.raises(ConfigError) as e:
         load_config(overrides=["controller.type=derived:SeenConfig", "controller.q=[1]"])
     assert str(e.value) == ("--set: controller.q: not a key of controller type "
-                            "'derived:SeenConfig' (it belongs to 'flatfloor.control.tracker:Tracker'"
-                            " and 'flatfloor.control.tvlqr:TVLQR')")
+                            "'derived:SeenConfig' (it belongs to "
+                            "'flatfloor.control.tracker:Tracker' and "
+                            "'flatfloor.control.tvlqr:TVLQR')")
 
 
 def test_a_plugin_derived_from_a_built_in_reads_its_keys_from_params(derived_file):

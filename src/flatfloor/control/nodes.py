@@ -245,7 +245,9 @@ class ControllerNode(EventSource, Node):
       before its next step, so that it can account for what was really commanded (e.g. the
       impulse a modulator still owes, :mod:`flatfloor.control.tracker`);
     - ``handover(previous)``: a controller built for a new trajectory is given the one it
-      replaces, to carry over what it has learnt (a disturbance estimate, …).
+      replaces, to carry over what it has learnt (a disturbance estimate, …);
+    - ``warm_up()``: called on the controller built in :meth:`warm_up`, before a real-time
+      run's clock starts.
 
     Parameters
     ----------
@@ -283,7 +285,11 @@ class ControllerNode(EventSource, Node):
         otherwise unchanged."""
         msg = inputs.get("trajectory")
         if isinstance(msg, PlannedTrajectory):
-            self._prebuilt = (msg, self.make_controller(message_trajectory(msg)))
+            controller = self.make_controller(message_trajectory(msg))
+            warm = getattr(controller, "warm_up", None)
+            if callable(warm):  # what the controller builds on first use (a re-planner)
+                warm()
+            self._prebuilt = (msg, controller)
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self._traj_msg: PlannedTrajectory | None = None

@@ -34,6 +34,18 @@ tracker of the paper's kind spend many times the least impulse that its plan nee
   impulse will give, ``v̂ + e_F / m``, ``ω̂ + e_τ / I`` (``owed_impulse``); an owed impulse
   that is never sent fades over ``owed_impulse_time_constant``.
 
+With ``replan_horizon`` H > 0 the tracker re-plans when the platform is more than
+``replan_lead`` ahead of the plan along its path (at most once every ``replan_period``;
+with ``replan_lead`` 0, at every ``replan_period``): a minimum-energy plan
+(:class:`~flatfloor.control.planner.Planner`, ``replan_knots`` knots, warm-started from
+the previous re-plan) from the current estimate to the mission plan's state at t + H, and
+it tracks that (a TVLQR designed about it) for H. A platform pushed ahead of the plan then
+does not go back along its track: it slows down and meets the plan H later. (Re-planning
+at every period would forgive the error each time, and the tracking suffers: measured in
+benchmarks/RESULTS.md.) The published reference stays the mission plan's (the metrics measure
+against it); a re-plan that fails leaves the tracker on the mission plan. Its time per
+re-plan is kept in :attr:`Tracker.replan_times` (benchmarks/bench_tracker.py).
+
 A thruster that gives no thrust when commanded is found from the same residuals
 (:class:`ThrusterMonitor`, ``fault_detection``): it is then isolated — the tracker
 re-designs its gains and its feedforward on the thrusters left, and publishes which ones
@@ -51,13 +63,16 @@ never the plant's truth.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flatfloor.config import ControllerBase, TrackerConfig, builtin_settings
+from flatfloor.config import ControllerBase, PlannerConfig, TrackerConfig, builtin_settings
+from flatfloor.control.planner import Planner, PlanResult
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.tvlqr import TVLQR, LqrWeights, design
+from flatfloor.errors import PlanningError
 from flatfloor.model.platform import NX, Platform
 
 Array = NDArray[np.float64]
@@ -139,10 +154,12 @@ class Tracker:
     usable : ndarray, shape (n,), bool — the thrusters the tracker uses (False: found failed)
     faults : list of (t [s], what) — thrusters found failed and isolated, for the node to
         log (it empties the list)
+    replan_times : list of float — wall time of each re-plan (plan and gains) [s]
     """
 
     def __init__(self, lqr: TVLQR, cfg: TrackerConfig) -> None:
         self.lqr = lqr
+        self._t_map = lqr.input_map
         self.cfg = cfg
         self.platform = lqr.platform
         self.trajectory = lqr.trajectory
@@ -154,6 +171,8 @@ class Tracker:
         self._w = np.asarray(p.wrench_matrix, dtype=float)
         self._inertia = np.array([p.mass, p.mass, p.inertia])
         self.faults: list[tuple[float, str]] = []
+        self.replan_times: list[float] = []
+        self._planner: Planner | None = None
         self.reset()
 
     @classmethod
@@ -202,7 +221,9 @@ class Tracker:
             t_map = np.diag(np.concatenate(([1.0], usable.astype(float))))
         self._ff = wrench_map(p, usable)
         self.lqr = design(self.trajectory, p, lqr.weights, self.period_s, t_map)
+        self._t_map = t_map
         self.usable = usable
+        self._segment = None  # the next re-plan uses the new design
         if self.monitor is not None:
             self.monitor.forget(index)
         self.faults.append((t, f"thruster {index} found failed{why}: isolated, the "
@@ -220,6 +241,9 @@ class Tracker:
         self._sent_on = np.zeros(self.platform.n_thrusters, dtype=bool)
         self.monitor = (ThrusterMonitor(self.platform, self.period_s)
                         if self.cfg.fault_detection else None)
+        self._segment: TVLQR | None = None  # the LQR about the current re-plan
+        self._replanned: PlanResult | None = None
+        self._next_replan = -math.inf
 
     def handover(self, previous: object) -> None:
         """Carry over what the tracker this one replaces (a new trajectory) has learnt: the
@@ -230,9 +254,20 @@ class Tracker:
             self._last, self._sent = previous._last, previous._sent
             self._sent_on = previous._sent_on
             self.monitor = previous.monitor
+            self._planner = previous._planner
             for i in np.flatnonzero(~previous.usable):
                 self.isolate(int(i), previous._last[0] if previous._last else 0.0)
             self.faults.clear()  # the previous tracker reported them
+
+    def warm_up(self) -> None:
+        """Build the re-planner (its NLP, once per process) now rather than at the first
+        re-plan: the controller node calls it before a real-time run's clock starts."""
+        if self.cfg.replan_horizon > 0 and self._planner is None:
+            # the re-plan runs between the estimate and the mission plan, which kept to the
+            # floor: no floor bounds of its own (the controller does not know the floor)
+            self._planner = Planner(self.platform, PlannerConfig(knots=self.cfg.replan_knots),
+                                    floor_area=(1e3, 1e3))
+            self._planner.plan(np.zeros(NX), np.zeros(NX), 1.0)
 
     def reference(self, t: float) -> tuple[Array, Array, Array]:
         """(x_ref, u_ref, K) at time t (see :meth:`TVLQR.reference`)."""
@@ -271,7 +306,15 @@ class Tracker:
         x_fb = x.copy()
         if self.cfg.owed_impulse:
             x_fb[3:6] += self.owed / self._inertia
-        u = self.lqr.step(t, x_fb)
+        if self.cfg.replan_horizon > 0 and t >= self._next_replan - 1e-9 and (
+                self.cfg.replan_lead <= 0 or self._lead(t, x) > self.cfg.replan_lead):
+            self._replan(t, x_fb)
+        law = self.lqr
+        if self._segment is not None and t < self._segment.trajectory.tf - 1e-9:
+            law = self._segment
+        u = law.step(t, x_fb)
+        if not self.usable.all():  # the plan's own thrust too, moved off isolated thrusters
+            u[1:] = self._ff[1:, 1:] @ (self._w[:, 1:] @ u[1:])
         d = self.disturbance
         c, s = math.cos(x[2]), math.sin(x[2])
         body_force = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
@@ -283,6 +326,38 @@ class Tracker:
         return u
 
     # ------------------------------------------------------------------ internals
+
+    def _lead(self, t: float, x: Array) -> float:
+        """How far the estimate is ahead of the mission plan along its path [m] (0 where the
+        plan stands still)."""
+        ref = self.trajectory.state(min(max(t, self.trajectory.t0), self.trajectory.tf))
+        speed = math.hypot(ref[3], ref[4])
+        if speed < 1e-6:
+            return 0.0
+        return float((x[0] - ref[0]) * ref[3] + (x[1] - ref[1]) * ref[4]) / speed
+
+    def _replan(self, t: float, x: Array) -> None:
+        """Plan from ``x`` to the mission plan's state ``replan_horizon`` ahead and design
+        the LQR about it (nothing within two periods of the mission plan's end)."""
+        self.warm_up()
+        assert self._planner is not None
+        cfg, h = self.cfg, self.period_s
+        self._next_replan = t + cfg.replan_period
+        end = min(t + cfg.replan_horizon, self.trajectory.tf)
+        if end - t < 2 * h:
+            self._segment = None
+            return
+        start = time.perf_counter()
+        target = self.trajectory.state(end)
+        try:
+            result = self._planner.plan(x, target, end - t, warm_start=self._replanned, t0=t)
+        except PlanningError:
+            self._segment = None  # the mission plan, until the next re-plan
+            return
+        self._replanned = result
+        self._segment = design(result.trajectory, self.platform, self.lqr.weights, h,
+                               self._t_map)
+        self.replan_times.append(time.perf_counter() - start)
 
     def _observe(self, t: float, x: Array) -> None:
         """Update the disturbance estimate from the estimate's change over the last period
