@@ -272,6 +272,7 @@ def figure(results: list[dict[str, Any]]) -> Path:
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(16, 5.2), layout="constrained")
@@ -290,10 +291,13 @@ def figure(results: list[dict[str, Any]]) -> Path:
                         capsize=2, label=variant)
         if least is not None:
             ax.axvline(least, color="0.4", ls=":", lw=1)
-            ax.text(least, ax.get_ylim()[0], " least impulse\n of the plan", color="0.3",
-                    fontsize=8, va="bottom")
+            ax.annotate(" least impulse\n of the plan", (least, 0.02),
+                        xycoords=("data", "axes fraction"), color="0.3", fontsize=8)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ticks = [100, 150, 200, 300, 500, 1000, 2000]
+        ax.set_xticks(ticks, [str(v) for v in ticks])
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("impulse [N s]")
         ax.set_ylabel("e_|x,y| [cm]")
         ax.set_title(plant)

@@ -325,12 +325,12 @@ def test_monitor_finds_a_thruster_that_gives_nothing():
     found = None
     for k in range(60):  # 6 s (the score needs ~4.6 s of memory to pass 24 from a start)
         on = rng.random(N) < 0.2
-        on[failed] = k % 2 == 0
+        on[failed] = rng.random() < 0.4  # commanded now and then, as a tracker does
         residual = rng.normal(0.0, noise, 3) - (thruster_wrench(failed) if on[failed] else 0.0)
         found = monitor.update(residual, on, usable)
         if found is not None:
             break
-    assert found == failed
+    assert found == (failed, "failed")
     assert monitor.deficit[failed] > 0.7
     assert monitor.score[failed] == monitor.score.max()
 
@@ -600,3 +600,29 @@ def test_re_planning_at_every_period_and_its_warm_start():
     # within two periods of the mission plan's end there is nothing to re-plan
     tracker.step(traj.tf - H, traj.state(traj.tf - H))
     assert tracker._segment is None and len(tracker.replan_times) == 20
+
+
+def test_monitor_names_a_thruster_stuck_open():
+    rng = np.random.default_rng(21)
+    monitor = ThrusterMonitor(P, H)
+    usable = np.ones(N, dtype=bool)
+    found = None
+    for _ in range(60):
+        on = rng.random(N) < 0.1  # the others now and then; the stuck one pushes always
+        found = monitor.update(thruster_wrench(3) + rng.normal(0.0, 0.3, 3), on, usable)
+        if found is not None:
+            break
+    assert found == (3, "stuck open")
+
+
+def test_a_thruster_failed_while_always_commanded_is_not_its_partner_stuck_open():
+    """Thruster 3 commanded throughout and giving nothing leaves the push of its partner 2
+    (same point, the other way): the two cannot be told apart, so neither is named."""
+    rng = np.random.default_rng(22)
+    monitor = ThrusterMonitor(P, H)
+    usable = np.ones(N, dtype=bool)
+    on = np.zeros(N, dtype=bool)
+    on[3] = True
+    for _ in range(60):
+        assert monitor.update(-thruster_wrench(3) + rng.normal(0.0, 0.3, 3), on,
+                              usable) != (2, "stuck open")

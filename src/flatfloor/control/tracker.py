@@ -151,7 +151,10 @@ class Tracker:
         [N m] on the platform that the commands do not explain
     owed : ndarray, shape (3,) — impulse asked for and not yet sent: world-frame force
         [N s, N s] and body torque [N m s]
-    usable : ndarray, shape (n,), bool — the thrusters the tracker uses (False: found failed)
+    usable : ndarray, shape (n,), bool — the thrusters the tracker uses (False: found failed
+        or stuck open)
+    stuck : ndarray, shape (n,), bool — those found stuck open (their push stays in the
+        disturbance estimate, fed forward against)
     faults : list of (t [s], what) — thrusters found failed and isolated, for the node to
         log (it empties the list)
     replan_times : list of float — wall time of each re-plan (plan and gains) [s]
@@ -166,6 +169,7 @@ class Tracker:
         self.period_s = lqr.period_s
         p = self.platform
         self.usable = np.ones(p.n_thrusters, dtype=bool)
+        self.stuck = np.zeros(p.n_thrusters, dtype=bool)
         self._ff = wrench_map(p)  # the feedforward of a body wrench, whatever the design
         self._thrust_wrench = np.asarray(p.wrench_matrix[:, 1:] * p.forces, dtype=float)
         self._w = np.asarray(p.wrench_matrix, dtype=float)
@@ -204,7 +208,7 @@ class Tracker:
         t_map = wrench_map(platform) if cfg.wheel_first else None
         return cls(design(trajectory, platform, weights, h, t_map), cfg)
 
-    def isolate(self, index: int, t: float, why: str = "") -> None:
+    def isolate(self, index: int, t: float, why: str = "", kind: str = "failed") -> None:
         """Stop using thruster ``index``: re-design the gains and the feedforward on the
         thrusters left (``usable``) and record the fault in :attr:`faults`.
 
@@ -223,10 +227,13 @@ class Tracker:
         self.lqr = design(self.trajectory, p, lqr.weights, self.period_s, t_map)
         self._t_map = t_map
         self.usable = usable
+        if kind == "stuck open":  # its push stays: the disturbance observer holds against it
+            self.stuck = self.stuck.copy()
+            self.stuck[index] = True
         self._segment = None  # the next re-plan uses the new design
         if self.monitor is not None:
             self.monitor.forget(index)
-        self.faults.append((t, f"thruster {index} found failed{why}: isolated, the "
+        self.faults.append((t, f"thruster {index} found {kind}{why}: isolated, the "
                                f"gains re-designed on the {int(usable.sum())} left"))
 
     # ------------------------------------------------------------------ the role's methods
@@ -256,7 +263,8 @@ class Tracker:
             self.monitor = previous.monitor
             self._planner = previous._planner
             for i in np.flatnonzero(~previous.usable):
-                self.isolate(int(i), previous._last[0] if previous._last else 0.0)
+                kind = "stuck open" if previous.stuck[i] else "failed"
+                self.isolate(int(i), previous._last[0] if previous._last else 0.0, "", kind)
             self.faults.clear()  # the previous tracker reported them
 
     def warm_up(self) -> None:
@@ -318,7 +326,11 @@ class Tracker:
         d = self.disturbance
         c, s = math.cos(x[2]), math.sin(x[2])
         body_force = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
-        u = u - self._ff @ np.array([-d[2], body_force[0], body_force[1], 0.0])
+        # the wheel takes the disturbance's torque up to half its torque limit, the thrusters
+        # the rest (a torque the wheel cannot hold, e.g. a thruster stuck open)
+        share = 0.5 * self.platform.wheel_torque_limit
+        wheel = min(max(d[2], -share), share)
+        u = u - self._ff @ np.array([-wheel, body_force[0], body_force[1], d[2] - wheel])
         lim = self.platform.wheel_torque_limit
         asked = self._w @ u
         asked[2] = asked[2] + self._w[2, 0] * (min(max(u[0], -lim), lim) - u[0])
@@ -370,19 +382,22 @@ class Tracker:
             return
         unexplained = self._inertia * (x[3:6] - x0[3:6]) / dt - self._sent
         if self.monitor is not None:
-            residual = unexplained - self.disturbance
             c, s = math.cos(x0[2]), math.sin(x0[2])
-            body = np.array([c * residual[0] + s * residual[1],
-                             -s * residual[0] + c * residual[1], residual[2]])
+            body = np.array([c * unexplained[0] + s * unexplained[1],
+                             -s * unexplained[0] + c * unexplained[1], unexplained[2]])
             found = self.monitor.update(body, self._sent_on, self.usable)
             if found is not None and self.usable.sum() > 1:
-                share = 100.0 * max(0.0, 1.0 - float(self.monitor.deficit[found]))
+                index, kind = found
+                why = (f" (it gave {100.0 * max(0.0, 1.0 - float(self.monitor.deficit[index])):.0f}"
+                       " % of its thrust)" if kind == "failed" else
+                       " (its push is there while it is closed)")
                 try:
-                    self.isolate(found, t, f" (it gave {share:.0f} % of its thrust)")
+                    self.isolate(index, t, why, kind)
                 except ValueError:  # the others cannot replace it: keep it, say so
-                    self.monitor.forget(found)
-                    self.faults.append((t, f"thruster {found} found failed, but the others "
+                    self.monitor.forget(index)
+                    self.faults.append((t, f"thruster {index} found {kind}, but the others "
                                            "cannot give every wrench: it is kept"))
+                self.monitor.restart()
         for axes, tc in ((slice(0, 2), self.cfg.disturbance_time_constant),
                          (slice(2, 3), self.cfg.disturbance_torque_time_constant)):
             if tc > 0:
@@ -391,28 +406,32 @@ class Tracker:
 
 
 class ThrusterMonitor:
-    """Finds a thruster that does not push when it is commanded (a failed valve or nozzle).
+    """Finds a thruster that does not push when it is commanded (a failed valve or nozzle),
+    or pushes when it is not (stuck open).
 
-    Each period it is given the residual body wrench r_k [N, N, N m] (the acceleration the
-    estimate shows, less what the commands sent and the estimated disturbance explain) and
-    the valves that were open over that period. Over a sliding window of ``window_s`` the
-    residual impulse y = Σ r_k h is regressed on each thruster's commanded impulse
-    φ_i = Σ on_i f̄_i w_i h (w_i its body wrench per newton, the torque scaled by
-    1 / ``torque_scale`` so that force and torque weigh alike): y ≈ −Σ δ_i φ_i, δ_i the
-    fraction of its thrust that thruster i did not give. The normal equations are summed with
-    a forgetting time of ``memory_s``; a thruster whose δ_i exceeds ``threshold``, with
-    ``min_pulses`` pulses' worth of evidence and a score (the drop in the residuals' squared
-    sum were it missing, over their mean square) above ``min_score``, is reported. The
-    thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"): no
-    healthy thruster of its runs came above a score of 21. The floor's force changes along
-    the path faster than the disturbance observer follows, about 1 N s of residual impulse a
-    second on that plant, so a failed thruster is found once it has been commanded a few
-    times: within 2 s when the tracker needs it, later when it is seldom used (its failure
-    then costs little).
+    Each period it is given the unexplained body wrench r_k [N, N, N m] (the acceleration
+    the estimate shows, less what the commands sent explain: the floor's push, and a
+    thruster's fault) and the valves that were open over that period. Over a sliding window
+    of ``window_s`` the unexplained impulse y = Σ r_k h is regressed on each thruster's
+    commanded impulse φ_i = Σ on_i f̄_i w_i h (w_i its body wrench per newton, the torque
+    scaled by 1 / ``torque_scale`` so that force and torque weigh alike), one thruster at a
+    time and about the means: y ≈ b − δ_i φ_i, b a push common to the windows (the floor's,
+    a thruster stuck open), δ_i the fraction of its thrust that thruster i did not give. The
+    sums have a forgetting time of ``memory_s``. A thruster whose δ_i exceeds ``threshold``,
+    with ``min_pulses`` pulses' worth of evidence and a score (the drop in the residuals'
+    squared sum were it missing, over their mean square) above ``min_score``, is reported
+    failed; one whose own push is the common push b (within a third), while no thruster
+    pushing the other way was open half the time (over the same memory: a thruster missing
+    at a duty d leaves a common push of d times its own), is reported
+    stuck open.
+    While the window's push is the opposite of a thruster's within a third (that thruster missing while commanded most of the window looks like its
+    partner stuck open), that thruster is not judged failed.
 
-    The window spans the estimator's lag (a pulse that did not happen fades out of the
-    estimate over a few periods), the torque tells apart two thrusters that push the same
-    way from opposite sides.
+    The thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"):
+    no healthy thruster of its runs was reported. The floor's push changes along the path,
+    about 1 N s of unexplained impulse a second on that plant, so a failed thruster is found
+    once it has been commanded a few times: within 2 s when the tracker needs it, later when
+    it is seldom used (its failure then costs little).
 
     Parameters
     ----------
@@ -444,10 +463,14 @@ class ThrusterMonitor:
         self._evidence = min_pulses * self._window * pulse**2
         self._residuals: list[Array] = []
         self._commands: list[Array] = []
+
+        self._w = 0.0
+        self._sy = np.zeros(3)
+        self._syy = 0.0
+        self._sp = np.zeros((3, n))
+        self._duty = np.zeros(n)
         self._s = np.zeros(n)
         self._q = np.zeros(n)
-        self._noise = 0.0
-        self._count = 0.0
         self.min_score = float(min_score)
         self.deficit = np.zeros(n)
         """Estimated fraction of each thruster's thrust missing [-]."""
@@ -455,36 +478,86 @@ class ThrusterMonitor:
         """How much better the residuals fit with that thruster missing, in units of their
         own variance [-] (a χ² statistic of one degree of freedom)."""
 
-    def update(self, residual: Array, on: Array, usable: Array) -> int | None:
-        """Add one period: ``residual`` body wrench, shape (3,) [N, N, N m]; ``on`` the
-        valves open over it, shape (n,). Returns the index of a thruster found failed
-        (among ``usable``), or None."""
-        self._residuals.append(np.asarray(residual, dtype=float) * self._scale * self.h)
+    def update(self, unexplained: Array, on: Array, usable: Array) -> tuple[int, str] | None:
+        """Add one period: ``unexplained`` body wrench, shape (3,) [N, N, N m], the
+        acceleration the estimate shows less what the commands sent explain; ``on`` the
+        valves open over it, shape (n,).
+
+        Returns (index, "failed") for a thruster whose push was missing when it was
+        commanded, (index, "stuck open") for one whose push is there throughout (the windows'
+        common push is its own, within a third), or None. While that common push is more than
+        half a thruster's and no thruster's, no thruster is judged failed: a push from
+        elsewhere would be blamed on the thrusters fighting it."""
+        self._residuals.append(np.asarray(unexplained, dtype=float) * self._scale * self.h)
         self._commands.append(np.asarray(on, dtype=float) * usable)
         if len(self._residuals) > self._window:
             del self._residuals[0], self._commands[0]
         y = np.sum(self._residuals, axis=0)
         phi = self._columns * np.sum(self._commands, axis=0)  # (3, n)
         f = self._forget
+        self._w = f * self._w + 1.0  # Σ 1 (weights)
+        self._sy = f * self._sy + y  # Σ y
+        self._syy = f * self._syy + float(y @ y)  # Σ |y|²
+        self._sp = f * self._sp + phi  # Σ φ_i, (3, n)
+        self._duty = f * self._duty + self._commands[-1]  # Σ on_i
         self._s = f * self._s + phi.T @ y  # Σ φ_iᵀ y
         self._q = f * self._q + np.einsum("ij,ij->j", phi, phi)  # Σ |φ_i|²
-        self._noise = self._forget * self._noise + float(y @ y)
-        self._count = self._forget * self._count + 1.0
-        seen = usable & (self._q > 0)
+        # about the means: a bias common to all windows (a force the disturbance observer
+        # has not caught up with, a thruster stuck open) is not a thruster's deficit
+        w = self._w
+        cov = self._s - (self._sp.T @ self._sy) / w
+        var = self._q - np.einsum("ij,ij->j", self._sp, self._sp) / w
+        noise = max((self._syy - float(self._sy @ self._sy) / w) / w, 1e-12)
+        seen = usable & (var > 1e-12)
         self.deficit[:] = 0.0
-        self.deficit[seen] = -self._s[seen] / self._q[seen]
-        sigma2 = max(self._noise / self._count, 1e-12)
+        self.deficit[seen] = -cov[seen] / var[seen]
         self.score[:] = 0.0
-        self.score[seen] = self._s[seen] ** 2 / (self._q[seen] * sigma2)
-        found = np.flatnonzero(seen & (self.deficit > self.threshold)
-                               & (self._q >= self._evidence) & (self.score > self.min_score))
+        self.score[seen] = cov[seen] ** 2 / (var[seen] * noise)
+        if w >= self._window:  # the windows' common push: a thruster stuck open?
+            bias = self._sy / (w * self._window * self.h)  # [N, N, N m / torque_scale]
+            pushes = self._columns / self.h  # each thruster's wrench, (3, n)
+            size = np.linalg.norm(pushes, axis=0)
+            miss = np.linalg.norm(pushes - bias[:, None], axis=0)
+            # ... unless a thruster pushing the other way was open much of the window: its
+            # own push missing would look the same
+            opposite = (np.linalg.norm(pushes[:, :, None] + pushes[:, None, :], axis=0)
+                        < size[:, None] / 3)  # [i, j]: j pushes against i
+            duty = self._duty / w  # each valve's open fraction over the same memory
+            clear = ~np.any(opposite & (duty[None, :] > 0.5), axis=1)
+            stuck = np.flatnonzero(usable & clear & (miss < size / 3))
+            if stuck.size:
+                return int(stuck[np.argmin(miss[stuck])]), "stuck open"
+        # a thruster missing while commanded most of the window looks like its opposite
+        # stuck open: not judged while the window's push is its opposite's (within 1/3, as
+        # for stuck open: commanded more than 2/3 of the window)
+        pushes = self._columns / self.h
+        latest = y / (self._window * self.h)
+        like_stuck = (np.linalg.norm(pushes + latest[:, None], axis=0)
+                      < np.linalg.norm(pushes, axis=0) / 3.0)
+        found = np.flatnonzero(seen & ~like_stuck & (self.deficit > self.threshold)
+                               & (var >= self._evidence) & (self.score > self.min_score))
         if found.size == 0:
             return None
-        return int(found[np.argmax(self.score[found])])
+        return int(found[np.argmax(self.score[found])]), "failed"
+
+    def restart(self) -> None:
+        """Forget every window seen (after an isolation: the transient that led to it must
+        not count against the thrusters left)."""
+        n = self._s.size
+        self._w, self._syy = 0.0, 0.0
+        self._sy = np.zeros(3)
+        self._sp = np.zeros((3, n))
+        self._duty = np.zeros(n)
+        self._s = np.zeros(n)
+        self._q = np.zeros(n)
+        self._residuals.clear()
+        self._commands.clear()
+
 
     def forget(self, index: int) -> None:
         """Drop thruster ``index`` from the regression (it has been isolated)."""
         self._s[index] = self._q[index] = 0.0
+        self._sp[:, index] = 0.0
         for c in self._commands:
             c[index] = 0.0
 
