@@ -323,7 +323,7 @@ def test_monitor_finds_a_thruster_that_gives_nothing():
     usable = np.ones(N, dtype=bool)
     failed, noise = 6, 0.5
     found = None
-    for k in range(60):  # 6 s (the score needs ~4.6 s of memory to pass 24 from a start)
+    for _ in range(60):  # 6 s (the score needs ~4.6 s of memory to pass 24 from a start)
         on = rng.random(N) < 0.2
         on[failed] = rng.random() < 0.4  # commanded now and then, as a tracker does
         residual = rng.normal(0.0, noise, 3) - (thruster_wrench(failed) if on[failed] else 0.0)

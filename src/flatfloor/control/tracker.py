@@ -273,8 +273,10 @@ class Tracker:
         if self.cfg.replan_horizon > 0 and self._planner is None:
             # the re-plan runs between the estimate and the mission plan, which kept to the
             # floor: no floor bounds of its own (the controller does not know the floor)
-            self._planner = Planner(self.platform, PlannerConfig(knots=self.cfg.replan_knots),
-                                    floor_area=(1e3, 1e3))
+            # a bounded solve: a re-plan that needs more iterations is dropped (the mission
+            # plan is tracked until the next)
+            settings = PlannerConfig(knots=self.cfg.replan_knots, max_iterations=15)
+            self._planner = Planner(self.platform, settings, floor_area=(1e3, 1e3))
             self._planner.plan(np.zeros(NX), np.zeros(NX), 1.0)
 
     def reference(self, t: float) -> tuple[Array, Array, Array]:
@@ -367,8 +369,10 @@ class Tracker:
             self._segment = None  # the mission plan, until the next re-plan
             return
         self._replanned = result
+        # handed back to the mission plan's LQR at its end: its hold cost as the terminal
+        # weight (no Riccati equation of its own to solve)
         self._segment = design(result.trajectory, self.platform, self.lqr.weights, h,
-                               self._t_map)
+                               self._t_map, terminal_cost=self.lqr.hold_cost)
         self.replan_times.append(time.perf_counter() - start)
 
     def _observe(self, t: float, x: Array) -> None:
@@ -423,9 +427,11 @@ class ThrusterMonitor:
     failed; one whose own push is the common push b (within a third), while no thruster
     pushing the other way was open half the time (over the same memory: a thruster missing
     at a duty d leaves a common push of d times its own), is reported
-    stuck open.
-    While the window's push is the opposite of a thruster's within a third (that thruster missing while commanded most of the window looks like its
-    partner stuck open), that thruster is not judged failed.
+    stuck open. While the window's push is the opposite of a thruster's within a third (that
+    thruster missing while commanded most of the window looks like its partner stuck open),
+    that thruster is not judged failed. A thruster stuck open against which another is held
+    open all the time cannot be told from that other one failing; it is then not named, and
+    the disturbance observer holds against its push.
 
     The thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"):
     no healthy thruster of its runs was reported. The floor's push changes along the path,

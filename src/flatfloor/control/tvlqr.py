@@ -379,6 +379,7 @@ def design(
     weights: LqrWeights,
     period_s: float,
     input_map: ArrayLike | None = None,
+    terminal_cost: ArrayLike | None = None,
 ) -> TVLQR:
     """The time-varying LQR about a plan for given weights (what :func:`tvlqr` builds).
 
@@ -390,6 +391,9 @@ def design(
     period_s : controller period h [s]
     input_map : shape (nu, m) — T: the gains are designed for m inputs v with u = T v
         (B becomes B T), e.g. a body wrench instead of the n thruster forces; default I
+    terminal_cost : shape (7, 7) — P_M for a plan that hands over to another controller at
+        its end (a re-plan): the hold LQR is then not solved, and the hold is the last
+        tick's gain; default the hold LQR's cost-to-go (or ``weights.qf``)
 
     Raises
     ------
@@ -419,8 +423,11 @@ def design(
     u_f = np.zeros(platform.nu) if is_rest(x_f) else np.array(trajectory.u[-1], dtype=float)
     a_f, b_f = discretise(*jacobians(x_f, u_f, platform), h)
     b_f = mapped(b_f)
-    p_hold = scipy.linalg.solve_discrete_are(a_f, b_f, q, r)
-    p_hold = 0.5 * (p_hold + p_hold.T)
+    if terminal_cost is None:
+        p_hold = scipy.linalg.solve_discrete_are(a_f, b_f, q, r)
+        p_hold = 0.5 * (p_hold + p_hold.T)
+    else:
+        p_hold = np.array(terminal_cost, dtype=float)
     k_hold = _gain(a_f, b_f, p_hold, r)
 
     # linearise and discretise at every tick, then the recursion backwards
@@ -433,7 +440,7 @@ def design(
     for k in range(m):
         a_c[k], b_c[k] = jacobians(xs[k], us[k], platform)
     a_d, b_d = discretise(a_c, b_c, h)
-    p_final = np.diag(weights.qf) if weights.qf is not None else p_hold
+    p_final = np.diag(weights.qf) if weights.qf is not None and terminal_cost is None else p_hold
     gains, _ = riccati_backward(a_d, mapped(b_d), q, r, p_final)
     return TVLQR(trajectory, platform, h, times, gains, weights, x_f, u_f, k_hold, p_hold, xs,
                  us, t_map)
