@@ -205,7 +205,8 @@ class WrenchSigmaDelta(Modulator):
 
     Parameters
     ----------
-    As :class:`Modulator`. :meth:`attach` must be called with the platform before a step.
+    forces, period_s, cfg : as :class:`Modulator`; :meth:`attach` must then be called with
+        the platform before a step
 
     Raises
     ------
@@ -269,7 +270,7 @@ class WrenchSigmaDelta(Modulator):
         Parameters
         ----------
         t : time of the controller tick [s]
-        u : shape (1 + n,) — the relaxed request [τ_w, f_0 … f_{n-1}] [N m, N …] (signed,
+        u : shape (1 + n,) — the relaxed request [τ_w, f_0 … f_{n-1}] in N m and N (signed,
             any size: only the wrench it stands for counts)
 
         Returns

@@ -308,7 +308,7 @@ class Tracker:
 
         Returns
         -------
-        ndarray, shape (1 + n,) — [τ, f_0 … f_{n-1}] [N m, N …], signed: the modulator
+        ndarray, shape (1 + n,) — [τ, f_0 … f_{n-1}] in N m and N, signed: the modulator
         turns it into valves.
         """
         x = np.array(x_hat, dtype=float)
