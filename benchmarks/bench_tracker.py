@@ -10,7 +10,7 @@ Every variant flies the same plants and seeds, in one run of this script:
 The named peer is ``paper_tracker`` (``configs/paper_tracker.yaml``: the paper's TVLQR, Σ∆
 and Kalman filter), measured beside the default tracker; also the previous default
 (flatfloor's TVLQR with the per-thruster Σ∆), the default with one piece turned off at a
-time, and two settings that spend less gas. It prints, as Markdown for
+time, and three settings that spend less gas. It prints, as Markdown for
 benchmarks/RESULTS.md ("Tracker: accuracy against gas"):
 
 - per plant and variant: e_|x,y| (``e_xy_paper_m``), e_θ, firings per second, impulse, the
@@ -72,9 +72,12 @@ VARIANTS: dict[str, tuple[list[str], list[str]]] = {
     "default, no price on firing": ([], ["modulator.firing_cost=0"]),
     "frugal (firing cost 3, 3 cm)": (
         [], ["modulator.firing_cost=3", "controller.max_position_error=0.03"]),
-    "frugal (firing cost 3, 5 cm, 20 cm/s)": (
-        [], ["modulator.firing_cost=3", "controller.max_position_error=0.05",
-             "controller.max_velocity_error=0.2"]),
+    "frugal (firing cost 4, 10 cm, 30 cm/s)": (
+        [], ["modulator.firing_cost=4", "controller.max_position_error=0.1",
+             "controller.max_velocity_error=0.3"]),
+    "frugal (firing cost 3, fuel cost 3, 10 cm, 30 cm/s)": (
+        [], ["modulator.firing_cost=3", "modulator.fuel_cost=3",
+             "controller.max_position_error=0.1", "controller.max_velocity_error=0.3"]),
 }
 PLANTS = ("paper_hardware line", "paper_hardware semicircle", "default map circle")
 FAULT_AT = 30.0
@@ -277,7 +280,7 @@ def figure(results: list[dict[str, Any]]) -> Path:
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(16, 5.2), layout="constrained")
     axes = fig.subplots(1, len(PLANTS))
-    markers = "o*sDv^<>ph"
+    markers = "o*sDv^<>phX"
     for ax, plant in zip(axes, PLANTS, strict=True):
         least = None
         for (variant, m) in zip(VARIANTS, markers, strict=True):

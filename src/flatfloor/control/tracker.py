@@ -434,10 +434,12 @@ class ThrusterMonitor:
     the disturbance observer holds against its push.
 
     The thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"):
-    no healthy thruster of its runs was reported. The floor's push changes along the path,
-    about 1 N s of unexplained impulse a second on that plant, so a failed thruster is found
-    once it has been commanded a few times: within 2 s when the tracker needs it, later when
-    it is seldom used (its failure then costs little).
+    no healthy thruster of its runs was reported (with a score threshold of 16 instead of
+    24, healthy thrusters were, and isolating them cost centimetres). The floor's push
+    changes along the path, about 1 N s of unexplained impulse a second on that plant, so a
+    failed thruster is found once it has been commanded a few times: 2.5 s after it failed
+    when the tracker needs it most, later when it is seldom used (its failure then costs
+    little).
 
     Parameters
     ----------
