@@ -238,7 +238,7 @@ class ControllerNode(EventSource, Node):
     Outputs: ``request`` (``/controller/request``) and the ``reference`` being tracked
     (``/controller/reference``).
 
-    Two optional methods of a controller are used when it has them:
+    Optional methods of a controller, used when it has them:
 
     - ``sent(t, on, tau)``: each new command of the modulator (valves ``on``, bool, shape
       (n,); wheel torque ``tau`` [N m]; sent at ``t`` [s] and held since) is handed to it

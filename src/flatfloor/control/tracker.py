@@ -469,8 +469,15 @@ class ThrusterMonitor:
         self.threshold = float(threshold)
         pulse = float(np.mean(np.linalg.norm(self._columns, axis=0)))
         self._evidence = min_pulses * self._window * pulse**2
+        self._pushes = self._columns / self.h  # each thruster's wrench, (3, n)
+        self._size = np.linalg.norm(self._pushes, axis=0)
+        self._opposite = (  # [i, j]: j pushes against i
+            np.linalg.norm(self._pushes[:, :, None] + self._pushes[:, None, :], axis=0)
+            < self._size[:, None] / 3)
         self._residuals: list[Array] = []
         self._commands: list[Array] = []
+        self._y = np.zeros(3)
+        self._c = np.zeros(n)
 
         self._w = 0.0
         self._sy = np.zeros(3)
@@ -492,22 +499,25 @@ class ThrusterMonitor:
         valves open over it, shape (n,).
 
         Returns (index, "failed") for a thruster whose push was missing when it was
-        commanded, (index, "stuck open") for one whose push is there throughout (the windows'
-        common push is its own, within a third), or None. While that common push is more than
-        half a thruster's and no thruster's, no thruster is judged failed: a push from
-        elsewhere would be blamed on the thrusters fighting it."""
-        self._residuals.append(np.asarray(unexplained, dtype=float) * self._scale * self.h)
-        self._commands.append(np.asarray(on, dtype=float) * usable)
+        commanded, (index, "stuck open") for one whose push is there throughout (see the
+        class), or None."""
+        r = np.asarray(unexplained, dtype=float) * self._scale * self.h
+        c = np.asarray(on, dtype=float) * usable
+        self._residuals.append(r)
+        self._commands.append(c)
+        self._y = self._y + r
+        self._c = self._c + c
         if len(self._residuals) > self._window:
-            del self._residuals[0], self._commands[0]
-        y = np.sum(self._residuals, axis=0)
-        phi = self._columns * np.sum(self._commands, axis=0)  # (3, n)
+            self._y = self._y - self._residuals.pop(0)
+            self._c = self._c - self._commands.pop(0)
+        y = self._y
+        phi = self._columns * self._c  # (3, n)
         f = self._forget
         self._w = f * self._w + 1.0  # Σ 1 (weights)
         self._sy = f * self._sy + y  # Σ y
         self._syy = f * self._syy + float(y @ y)  # Σ |y|²
         self._sp = f * self._sp + phi  # Σ φ_i, (3, n)
-        self._duty = f * self._duty + self._commands[-1]  # Σ on_i
+        self._duty = f * self._duty + c  # Σ on_i
         self._s = f * self._s + phi.T @ y  # Σ φ_iᵀ y
         self._q = f * self._q + np.einsum("ij,ij->j", phi, phi)  # Σ |φ_i|²
         # about the means: a bias common to all windows (a force the disturbance observer
@@ -523,25 +533,20 @@ class ThrusterMonitor:
         self.score[seen] = cov[seen] ** 2 / (var[seen] * noise)
         if w >= self._window:  # the windows' common push: a thruster stuck open?
             bias = self._sy / (w * self._window * self.h)  # [N, N, N m / torque_scale]
-            pushes = self._columns / self.h  # each thruster's wrench, (3, n)
-            size = np.linalg.norm(pushes, axis=0)
-            miss = np.linalg.norm(pushes - bias[:, None], axis=0)
+            miss = np.linalg.norm(self._pushes - bias[:, None], axis=0)
             # ... unless a thruster pushing the other way was open much of the window: its
             # own push missing would look the same
-            opposite = (np.linalg.norm(pushes[:, :, None] + pushes[:, None, :], axis=0)
-                        < size[:, None] / 3)  # [i, j]: j pushes against i
             duty = self._duty / w  # each valve's open fraction over the same memory
-            clear = ~np.any(opposite & (duty[None, :] > 0.5), axis=1)
-            stuck = np.flatnonzero(usable & clear & (miss < size / 3))
+            clear = ~np.any(self._opposite & (duty[None, :] > 0.5), axis=1)
+            stuck = np.flatnonzero(usable & clear & (miss < self._size / 3))
             if stuck.size:
                 return int(stuck[np.argmin(miss[stuck])]), "stuck open"
         # a thruster missing while commanded most of the window looks like its opposite
         # stuck open: not judged while the window's push is its opposite's (within 1/3, as
         # for stuck open: commanded more than 2/3 of the window)
-        pushes = self._columns / self.h
         latest = y / (self._window * self.h)
-        like_stuck = (np.linalg.norm(pushes + latest[:, None], axis=0)
-                      < np.linalg.norm(pushes, axis=0) / 3.0)
+        like_stuck = (np.linalg.norm(self._pushes + latest[:, None], axis=0)
+                      < self._size / 3.0)
         found = np.flatnonzero(seen & ~like_stuck & (self.deficit > self.threshold)
                                & (var >= self._evidence) & (self.score > self.min_score))
         if found.size == 0:
@@ -560,6 +565,8 @@ class ThrusterMonitor:
         self._q = np.zeros(n)
         self._residuals.clear()
         self._commands.clear()
+        self._y = np.zeros(3)
+        self._c = np.zeros(n)
 
 
     def forget(self, index: int) -> None:
@@ -568,6 +575,7 @@ class ThrusterMonitor:
         self._sp[:, index] = 0.0
         for c in self._commands:
             c[index] = 0.0
+        self._c[index] = 0.0
 
 
 def _to_world(theta: float, body: Array) -> Array:
