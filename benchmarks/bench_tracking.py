@@ -33,7 +33,7 @@ ROWS = [
 
 def run(scenario: str, args: list[str], seed: int, out: Path) -> dict[str, float]:
     cmd = [sys.executable, "-m", "flatfloor.cli", "run", scenario, *args, "--seed", str(seed),
-           "--out", str(out)]
+           "--out", str(out), "--overwrite"]  # one folder per row, run once per seed
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr}")

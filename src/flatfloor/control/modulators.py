@@ -48,6 +48,7 @@ import itertools
 import math
 from typing import TYPE_CHECKING, ClassVar
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -177,6 +178,50 @@ class Modulator:
         return cmd
 
 
+@numba.njit(cache=True)
+def _best_set(  # pragma: no cover - compiled
+    sets: NDArray[np.bool_], set_wrench: Array, set_gas: Array, on: NDArray[np.bool_],
+    must_on: NDArray[np.bool_], must_off: NDArray[np.bool_], owed_x: float, owed_y: float,
+    owed_b: float, owed_t: float, h: float, lim: float, pulse: float, body_scale: float,
+    thruster_scale: float, firing_cost: float, fuel_cost: float,
+) -> tuple[int, float, float, float, float, float]:
+    """The valve set of least J (:class:`WrenchSigmaDelta`) among those the minimum times
+    allow, and what it leaves owed: (index, rest F_x, rest F_y, rest body torque, rest
+    thrusters' torque, wheel torque). The first of equal costs; set 0 if none is allowed."""
+    best, k = np.inf, 0
+    out = (0.0, 0.0, 0.0, 0.0, 0.0)
+    n = sets.shape[1]
+    for j in range(sets.shape[0]):
+        allowed = True
+        opened = 0
+        for i in range(n):
+            if (must_on[i] and not sets[j, i]) or (must_off[i] and sets[j, i]):
+                allowed = False
+                break
+            if sets[j, i] and not on[i]:
+                opened += 1
+        if not allowed:
+            continue
+        rx = owed_x - set_wrench[j, 0] * h
+        ry = owed_y - set_wrench[j, 1] * h
+        tau = min(max(set_wrench[j, 2] - owed_b / h, -lim), lim)
+        rb = owed_b - (set_wrench[j, 2] - tau) * h
+        rt = owed_t - set_wrench[j, 2] * h
+        cost = ((rx * rx + ry * ry) / pulse**2 + (rb / body_scale) ** 2
+                + (rt / thruster_scale) ** 2 + firing_cost * opened
+                + fuel_cost * set_gas[j] / pulse)
+        if cost < best:
+            best, k = cost, j
+            out = (rx, ry, rb, rt, tau)
+    if not np.isfinite(best):  # nothing allowed: the minimum times admit no set
+        rx = owed_x - set_wrench[0, 0] * h
+        ry = owed_y - set_wrench[0, 1] * h
+        tau = min(max(set_wrench[0, 2] - owed_b / h, -lim), lim)
+        out = (rx, ry, owed_b - (set_wrench[0, 2] - tau) * h, owed_t - set_wrench[0, 2] * h,
+               tau)
+    return k, out[0], out[1], out[2], out[3], out[4]
+
+
 class WrenchSigmaDelta(Modulator):
     """Σ∆ modulation of the body wrench, the valves chosen together with the wheel.
 
@@ -291,31 +336,22 @@ class WrenchSigmaDelta(Modulator):
         held = t - self._since
         must_on = self.on & (held < self.min_on - self._eps) & ~self.disabled
         must_off = (~self.on & (held < self.min_off - self._eps)) | self.disabled
-        sets, sw = self._sets, self._set_wrench
-        allowed = sets[:, must_on].all(axis=1) & ~sets[:, must_off].any(axis=1)
-        rest_f = owed_f - sw[:, :2] * h
-        tau_w = np.clip(sw[:, 2] - owed_b / h, -lim, lim)
-        rest_b = owed_b - (sw[:, 2] - tau_w) * h
-        rest_t = owed_t - sw[:, 2] * h
         c = self.cfg
         p = self._pulse
-        cost = (
-            (rest_f**2).sum(axis=1) / p**2
-            + (rest_b / c.body_torque_scale) ** 2
-            + (rest_t / c.thruster_torque_scale) ** 2
-            + c.firing_cost * (sets & ~self.on).sum(axis=1)
-            + c.fuel_cost * self._set_gas / p
-        )
-        k = int(np.argmin(np.where(allowed, cost, np.inf)))
-        cmd = sets[k].copy()
+        k, rest_x, rest_y, rest_b, rest_t, tau_w = _best_set(
+            self._sets, self._set_wrench, self._set_gas, self.on, must_on, must_off,
+            float(owed_f[0]), float(owed_f[1]), float(owed_b), float(owed_t), h, lim, p,
+            float(c.body_torque_scale), float(c.thruster_torque_scale), float(c.firing_cost),
+            float(c.fuel_cost))
+        cmd = self._sets[k].copy()
         self._since[cmd != self.on] = t
         self.on[:] = cmd
         k_f, k_b = self._CLAMP * p, self._CLAMP * c.body_torque_scale
         k_t = self._CLAMP * c.thruster_torque_scale
-        self.owed_force = np.clip(rest_f[k], -k_f, k_f)
-        self.owed_body_torque = float(np.clip(rest_b[k], -k_b, k_b))
-        self.owed_thruster_torque = float(np.clip(rest_t[k], -k_t, k_t))
-        return cmd.copy(), float(tau_w[k])
+        self.owed_force = np.clip(np.array([rest_x, rest_y]), -k_f, k_f)
+        self.owed_body_torque = float(np.clip(rest_b, -k_b, k_b))
+        self.owed_thruster_torque = float(np.clip(rest_t, -k_t, k_t))
+        return cmd.copy(), float(tau_w)
 
 
 class SigmaDelta(Modulator):

@@ -344,7 +344,7 @@ class Tracker:
     def _lead(self, t: float, x: Array) -> float:
         """How far the estimate is ahead of the mission plan along its path [m] (0 where the
         plan stands still)."""
-        ref = self.trajectory.state(min(max(t, self.trajectory.t0), self.trajectory.tf))
+        ref = self.lqr.reference(t)[0]  # the plan's state at t (cached at the ticks)
         speed = math.hypot(ref[3], ref[4])
         if speed < 1e-6:
             return 0.0
@@ -471,6 +471,7 @@ class ThrusterMonitor:
         self._evidence = min_pulses * self._window * pulse**2
         self._pushes = self._columns / self.h  # each thruster's wrench, (3, n)
         self._size = np.linalg.norm(self._pushes, axis=0)
+        self._size_min = float(self._size.min())
         self._opposite = (  # [i, j]: j pushes against i
             np.linalg.norm(self._pushes[:, :, None] + self._pushes[:, None, :], axis=0)
             < self._size[:, None] / 3)
@@ -531,8 +532,10 @@ class ThrusterMonitor:
         self.deficit[seen] = -cov[seen] / var[seen]
         self.score[:] = 0.0
         self.score[seen] = cov[seen] ** 2 / (var[seen] * noise)
-        if w >= self._window:  # the windows' common push: a thruster stuck open?
-            bias = self._sy / (w * self._window * self.h)  # [N, N, N m / torque_scale]
+        bias = self._sy / (w * self._window * self.h)  # [N, N, N m / torque_scale]
+        # the windows' common push: a thruster stuck open? (only a push of at least 2/3 of
+        # the smallest thruster's can be within a third of one)
+        if w >= self._window and float(bias @ bias) >= (2.0 / 3.0 * self._size_min) ** 2:
             miss = np.linalg.norm(self._pushes - bias[:, None], axis=0)
             # ... unless a thruster pushing the other way was open much of the window: its
             # own push missing would look the same
