@@ -5,14 +5,17 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
+from flatfloor.errors import Terminated
 from flatfloor.messages.types import Message, PlatformState, WheelCommand
 from flatfloor.runtime.node import (
     Executor,
     Node,
     NodeCheckError,
+    NodeError,
     Port,
     WiringError,
     check_node,
+    interrupt_in,
     period_from_rate,
 )
 
@@ -121,3 +124,38 @@ def test_check_node_accepts_a_good_node_and_rejects_bad_ones():
 
     with pytest.raises(NodeCheckError, match="period_ns"):
         check_node(Counter("p", 0))
+
+
+class Interrupted(Counter):
+    """Steps once, then fails as a compiled function does when a signal's handler raised
+    while it ran: a SystemError whose cause is the handler's exception."""
+
+    def __init__(self, name, period_ns, interrupt):
+        super().__init__(name, period_ns)
+        self.interrupt = interrupt
+
+    def step(self, t_ns, inputs):
+        if self.n:
+            try:
+                raise self.interrupt
+            except BaseException as e:
+                raise SystemError("<compiled> returned a result with an exception set") from e
+        return super().step(t_ns, inputs)
+
+
+@pytest.mark.parametrize("interrupt", [KeyboardInterrupt(), Terminated()])
+def test_a_signal_met_inside_compiled_code_is_the_signal_not_a_node_fault(interrupt):
+    ex = Executor()
+    ex.add(Interrupted("n", period_from_rate(10.0), interrupt))
+    ex.reset()
+    ex.step()
+    with pytest.raises(type(interrupt)):
+        ex.step()
+    # any other failure of a step is the node's fault, named
+    assert interrupt_in(ValueError("x")) is None
+    with pytest.raises(NodeError, match="n"):
+        bad = Executor()
+        bad.add(Interrupted("n", period_from_rate(10.0), ValueError("not a signal")))
+        bad.reset()
+        bad.step()
+        bad.step()

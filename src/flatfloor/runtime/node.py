@@ -207,6 +207,9 @@ class Executor:
             except FlatfloorError:
                 raise
             except Exception as e:
+                interrupt = interrupt_in(e)
+                if interrupt is not None:  # Ctrl-C or SIGTERM met inside compiled code
+                    raise interrupt from None
                 raise NodeError(name, t, e) from e
             if msgs:
                 for port, msg in msgs.items():
@@ -231,6 +234,20 @@ class Executor:
 
 
 # ----------------------------------------------------------------------------- check_node
+
+
+def interrupt_in(error: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM (:class:`~flatfloor.errors.Terminated`) behind ``error``, if
+    any: a signal handled while a compiled function (numba, a C extension) runs comes out of
+    it as a ``SystemError`` whose cause is the handler's exception."""
+    seen: set[int] = set()
+    cause: BaseException | None = error
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 class NodeError(RuntimeError):
