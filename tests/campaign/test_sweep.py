@@ -173,3 +173,17 @@ def test_killed_sweep_resumes(tmp_path, capsys):
     indices = [json.loads(line)["index"] for line in lines[1:]]
     assert sorted(indices) == list(range(runs))  # each run once: none recomputed
     assert len((out / "runs.csv").read_text().splitlines()) == runs + 1
+
+
+def test_a_mission_sweep_without_its_file_says_so_not_that_a_draw_is_bad(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["sweep", "mission", "--runs", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs a mission file" in err[0]
+    assert "--set scenario.mission_file=" in err[0] and "draw" not in err[0]
+    assert not out.exists()
+    # the file may come from the draws instead: each draw is checked as it is drawn
+    missions = Path(__file__).resolve().parents[2] / "examples" / "missions"
+    assert main(["sweep", "mission", "--runs", "1", "--out", str(out), "--no-figures",
+                 "--disperse", f"scenario.mission_file=choice({missions / 'docking.yaml'})",
+                 "--set", "scenario.duration=3"]) == 0

@@ -308,10 +308,33 @@ class ResolvedCampaign:
             ) from None
         return RunSpec(i, c.scenario, int(seed), values, cfg, f"flatfloor-{self.fingerprint}-{i}")
 
+    def check_base(self) -> None:
+        """Check the config without any draw as a run would be checked, so that what is
+        wrong with it (a mission scenario without its file, a start off the floor) is
+        reported as itself, not as a draw's fault.
+
+        Raises
+        ------
+        CampaignError : one line naming the key.
+        """
+        cfg = self.base_config
+        try:
+            check_start_on_floor(cfg, cfg.platform.to_platform())
+            check_timing(registry.get(self.campaign.scenario), cfg)
+        except ConfigError as e:
+            key = str(e).split(":", 1)[0]
+            dispersed = [d.key for d in self.campaign.dispersions]
+            if any(k == key or key.startswith(k + ".") or k.startswith(key + ".")
+                   for k in dispersed):
+                return  # the draws set it: each is checked as it is drawn
+            raise CampaignError(f"{e}; in a sweep, give it with --set {key}=… or --config"
+                                ) from None
+
     def validate(self, indices: Sequence[int] | None = None) -> None:
         """Check every run's draws (default all N) against the config schema, and load each
         distinct floor once: a bad draw or an unreadable height map is reported before
         anything runs. (The specs are not kept: :meth:`spec` makes one again in 0.2 ms.)"""
+        self.check_base()
         seen: set[tuple[Any, ...]] = set()
         for i in range(self.campaign.runs) if indices is None else indices:
             f = self.spec(i).config.floor
