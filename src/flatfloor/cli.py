@@ -107,27 +107,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(sig, old)
 
 
-def _interrupt_in(e: BaseException) -> BaseException | None:
-    """The Ctrl-C or SIGTERM that ``e`` was raised from, if any (a library that catches the
-    interrupt in its own code raises its own error from it, e.g. CasADi while IPOPT runs)."""
-    seen: set[int] = set()
-    cause: BaseException | None = e
-    while cause is not None and id(cause) not in seen:
-        if isinstance(cause, KeyboardInterrupt):
-            return cause
-        seen.add(id(cause))
-        cause = cause.__cause__ or cause.__context__
-    return None
-
-
 def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
         return _command(parser, args)
     except Exception as e:
-        interrupt = _interrupt_in(e)
+        from flatfloor.errors import Terminated
+        from flatfloor.interrupts import interrupt_in
+
+        interrupt = interrupt_in(e)
         if interrupt is None:
             raise
-        from flatfloor.errors import Terminated
 
         if isinstance(interrupt, Terminated):
             print("flatfloor: terminated", file=sys.stderr)

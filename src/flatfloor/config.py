@@ -430,15 +430,11 @@ class ControllerBase(Section):
     rate: Positive = Field(10.0, description="controller rate [Hz]")
 
 
-class TVLQRConfig(ControllerBase):
-    """``controller:`` of the built-in time-varying LQR (:mod:`flatfloor.control.tvlqr`),
-    the paper's tracker. Where ``q`` / ``r`` are not given, Bryson's rule sets them:
-    Q_ii = 1 / max_error_i², R_jj = 1 / max_input_j² (see :mod:`flatfloor.control.tvlqr` for
-    why these values)."""
+class LqrWeightsConfig(ControllerBase):
+    """The LQR weights both built-in controllers read: the diagonals of Q, R and Q_f, or
+    where ``q`` / ``r`` are not given Bryson's rule, Q_ii = 1 / max_error_i²,
+    R_jj = 1 / max_input_j² (:func:`flatfloor.control.tvlqr.bryson_weights`)."""
 
-    type: Literal["flatfloor.control.tvlqr:TVLQR"] = Field(
-        TVLQR_TYPE, description="the built-in time-varying LQR"
-    )
     q: list[NonNegative] | None = Field(
         None, description="diagonal of Q, 7 values [1/m², 1/m², 1/rad², 1/(m/s)², 1/(m/s)², "
         "1/(rad/s)², 1/(rad/s)²]; default Bryson"
@@ -471,48 +467,37 @@ class TVLQRConfig(ControllerBase):
     )
 
 
-class TrackerConfig(ControllerBase):
+class TVLQRConfig(LqrWeightsConfig):
+    """``controller:`` of the built-in time-varying LQR (:mod:`flatfloor.control.tvlqr`),
+    the paper's tracker: the LQR weights (see :mod:`flatfloor.control.tvlqr` for why these
+    values)."""
+
+    type: Literal["flatfloor.control.tvlqr:TVLQR"] = Field(
+        TVLQR_TYPE, description="the built-in time-varying LQR"
+    )
+
+
+class TrackerConfig(LqrWeightsConfig):
     """``controller:`` of the built-in tracker (:mod:`flatfloor.control.tracker`), the
     default: a time-varying LQR on the body wrench with the wheel first, a disturbance
     observer fed forward, and feedback on the state the modulator's owed impulse will give.
-    Each piece can be turned off; Bryson's rule sets the weights where ``q`` / ``r`` are not
-    given (see :mod:`flatfloor.control.tracker` for why these values)."""
+    Each piece can be turned off; the LQR weights are the TVLQR's keys with a looser
+    velocity (see :mod:`flatfloor.control.tracker` for why these values)."""
 
     type: Literal["flatfloor.control.tracker:Tracker"] = Field(
         TRACKER_TYPE, description="the built-in tracker"
-    )
-    q: list[NonNegative] | None = Field(
-        None, description="diagonal of Q, 7 values [1/m², 1/m², 1/rad², 1/(m/s)², 1/(m/s)², "
-        "1/(rad/s)², 1/(rad/s)²]; default Bryson"
     )
     r: list[NonNegative] | None = Field(
         None, description="diagonal of R: with wheel_first 4 values [1/(N m)², 1/N², 1/N², "
         "1/(N m)²] for (wheel torque, body force x, y, thrusters' torque), else 1 + n values "
         "[1/(N m)², 1/N², …]; default Bryson"
     )
-    qf: list[NonNegative] | None = Field(
-        None, description="diagonal of Q_f, 7 values (units of q); default: the hold "
-        "controller's cost-to-go"
-    )
-    max_position_error: Positive = Field(
-        0.02, description="Bryson: acceptable x, y error [m]"
-    )
-    max_heading_error_deg: Positive = Field(3.0, description="Bryson: acceptable θ error [deg]")
     max_velocity_error: Positive = Field(
         0.1, description="Bryson: acceptable ẋ, ẏ error [m/s]"
-    )
-    max_angular_rate_error_deg: Positive = Field(
-        10.0, description="Bryson: acceptable θ̇ error [deg/s]"
-    )
-    max_wheel_speed_error: Positive = Field(
-        31.4, description="Bryson: acceptable wheel speed error [rad/s] (half the limit)"
     )
     max_thrust: Positive | None = Field(
         None, description="Bryson: force scale [N], of the body force (wheel_first) or of "
         "each thruster; default the thrust of one thruster"
-    )
-    max_wheel_torque: Positive | None = Field(
-        None, description="Bryson: wheel torque scale [N m]; default the torque limit"
     )
     wheel_first: Annotated[bool, Field(strict=True)] = Field(
         True, description="design on (wheel torque, body force, thrusters' torque) so that the "

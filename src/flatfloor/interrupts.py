@@ -15,7 +15,7 @@ from types import FrameType, TracebackType
 
 from flatfloor.errors import Terminated
 
-__all__ = ["checkpoint", "deferred", "handle"]
+__all__ = ["checkpoint", "deferred", "handle", "interrupt_in"]
 
 _state: dict[str, object] = {"depth": 0, "pending": None}
 
@@ -60,3 +60,18 @@ class deferred:  # noqa: N801 - used as a context manager, like contextlib's
             _state["pending"] = None
             if kind is None:
                 raise pending  # type: ignore[misc]
+
+
+def interrupt_in(error: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM (:class:`~flatfloor.errors.Terminated`) that ``error`` was
+    raised from, if any: a library that catches the interrupt in its own code raises its own
+    error from it (CasADi while IPOPT runs), and a signal handled while compiled code runs
+    (numba) comes out as a ``SystemError`` whose cause is the handler's exception."""
+    seen: set[int] = set()
+    cause: BaseException | None = error
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None

@@ -5,13 +5,13 @@ import math
 
 import numpy as np
 import pytest
+from test_tvlqr import accelerating_line, rest_trajectory  # the plans the TVLQR is tested on
 
 from flatfloor.config import TrackerConfig, TVLQRConfig, WrenchSigmaDeltaConfig, load_config
 from flatfloor.control.allocation import allocator_for
 from flatfloor.control.modulators import SigmaDelta, WrenchSigmaDelta
 from flatfloor.control.nodes import ControllerNode, ModulatorNode, trajectory_message
 from flatfloor.control.tracker import ThrusterMonitor, Tracker, tracker_weights, wrench_map
-from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.tvlqr import tvlqr
 from flatfloor.messages.types import (
     ControlRequest,
@@ -28,24 +28,6 @@ NS = 1_000_000_000
 W = np.asarray(P.wrench_matrix, dtype=float)
 N = P.n_thrusters
 INERTIA = np.array([P.mass, P.mass, P.inertia])
-
-
-def rest_trajectory(duration=30.0, x=(0.3, -0.2, 0.5, 0, 0, 0, 0)):
-    xs = np.tile(np.array(x, dtype=float), (2, 1))
-    return Trajectory.from_knots([0.0, duration], xs, np.zeros((2, P.nu)), P)
-
-
-def accelerating_line(duration=20.0, accel=0.02):
-    """Straight line along world x at constant acceleration, heading 0, from rest; thrusters
-    3 and 6 (both +x, opposite torques) push m·a/2 each."""
-    t = np.linspace(0.0, duration, 11)
-    x = np.zeros((t.size, 7))
-    x[:, 0] = -1.0 + 0.5 * accel * t**2
-    x[:, 1] = 0.5
-    x[:, 3] = accel * t
-    u = np.zeros((t.size, P.nu))
-    u[:, 1 + 3] = u[:, 1 + 6] = 0.5 * P.mass * accel
-    return Trajectory.from_knots(t, x, u, P)
 
 
 def plain(**keys):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from flatfloor.errors import Terminated
+from flatfloor.interrupts import interrupt_in
 from flatfloor.messages.types import Message, PlatformState, WheelCommand
 from flatfloor.runtime.node import (
     Executor,
@@ -15,7 +16,6 @@ from flatfloor.runtime.node import (
     Port,
     WiringError,
     check_node,
-    interrupt_in,
     period_from_rate,
 )
 

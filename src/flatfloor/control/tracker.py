@@ -71,7 +71,7 @@ from numpy.typing import ArrayLike, NDArray
 from flatfloor.config import ControllerBase, PlannerConfig, TrackerConfig, builtin_settings
 from flatfloor.control.planner import Planner, PlanResult
 from flatfloor.control.trajectory import Trajectory
-from flatfloor.control.tvlqr import TVLQR, LqrWeights, design
+from flatfloor.control.tvlqr import TVLQR, LqrWeights, bryson_weights, design
 from flatfloor.errors import PlanningError
 from flatfloor.model.platform import NX, Platform
 
@@ -99,41 +99,21 @@ def wrench_map(platform: Platform, usable: ArrayLike | None = None) -> Array:
 
 
 def tracker_weights(platform: Platform, cfg: TrackerConfig) -> LqrWeights:
-    """Q, R and Q_f of the tracker: the given diagonals, else Bryson's rule.
-
-    R is over (τ_w, F_x, F_y, τ_T) with ``wheel_first``, else over [τ_w, f_0 … f_{n-1}].
+    """Q, R and Q_f of the tracker (:func:`~flatfloor.control.tvlqr.bryson_weights`), R over
+    (τ_w, F_x, F_y, τ_T) with ``wheel_first``, else over [τ_w, f_0 … f_{n-1}].
 
     Raises
     ------
     ValueError : a diagonal of the wrong length, or a zero entry of R.
     """
-    thrust = float(np.max(platform.forces))
-    force = cfg.max_thrust if cfg.max_thrust is not None else thrust
+    force = cfg.max_thrust if cfg.max_thrust is not None else float(np.max(platform.forces))
     torque = cfg.max_wheel_torque if cfg.max_wheel_torque is not None else (
         platform.wheel_torque_limit)
-    pos, vel = cfg.max_position_error, cfg.max_velocity_error
-    ang = math.radians(cfg.max_heading_error_deg)
-    rate = math.radians(cfg.max_angular_rate_error_deg)
-    bryson_q = 1.0 / np.array([pos, pos, ang, vel, vel, rate, cfg.max_wheel_speed_error]) ** 2
     if cfg.wheel_first:
         scales = [torque, force, force, cfg.max_thruster_torque]
     else:
         scales = [torque, *([force] * platform.n_thrusters)]
-    bryson_r = 1.0 / np.array(scales) ** 2
-
-    def diagonal(value: list[float] | None, n: int, key: str, default: Array) -> Array:
-        if value is None:
-            return default
-        if len(value) != n:
-            raise ValueError(f"controller.{key}: expected {n} values, got {len(value)}")
-        return np.array(value, dtype=float)
-
-    q = diagonal(cfg.q, NX, "q", bryson_q)
-    r = diagonal(cfg.r, bryson_r.size, "r", bryson_r)
-    if np.any(r <= 0):
-        raise ValueError("controller.r: every entry must be positive (R must be invertible)")
-    qf = diagonal(cfg.qf, NX, "qf", np.array([])) if cfg.qf is not None else None
-    return LqrWeights(q=q, r=r, qf=qf)
+    return bryson_weights(cfg, scales)
 
 
 class Tracker:
@@ -326,13 +306,12 @@ class Tracker:
         if not self.usable.all():  # the plan's own thrust too, moved off isolated thrusters
             u[1:] = self._ff[1:, 1:] @ (self._w[:, 1:] @ u[1:])
         d = self.disturbance
-        c, s = math.cos(x[2]), math.sin(x[2])
-        body_force = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+        body = _to_body(float(x[2]), d)
         # the wheel takes the disturbance's torque up to half its torque limit, the thrusters
         # the rest (a torque the wheel cannot hold, e.g. a thruster stuck open)
         share = 0.5 * self.platform.wheel_torque_limit
         wheel = min(max(d[2], -share), share)
-        u = u - self._ff @ np.array([-wheel, body_force[0], body_force[1], d[2] - wheel])
+        u = u - self._ff @ np.array([-wheel, body[0], body[1], d[2] - wheel])
         lim = self.platform.wheel_torque_limit
         asked = self._w @ u
         asked[2] = asked[2] + self._w[2, 0] * (min(max(u[0], -lim), lim) - u[0])
@@ -386,10 +365,8 @@ class Tracker:
             return
         unexplained = self._inertia * (x[3:6] - x0[3:6]) / dt - self._sent
         if self.monitor is not None:
-            c, s = math.cos(x0[2]), math.sin(x0[2])
-            body = np.array([c * unexplained[0] + s * unexplained[1],
-                             -s * unexplained[0] + c * unexplained[1], unexplained[2]])
-            found = self.monitor.update(body, self._sent_on, self.usable)
+            found = self.monitor.update(_to_body(float(x0[2]), unexplained), self._sent_on,
+                                        self.usable)
             if found is not None and self.usable.sum() > 1:
                 index, kind = found
                 why = (f" (it gave {100.0 * max(0.0, 1.0 - float(self.monitor.deficit[index])):.0f}"
@@ -585,3 +562,9 @@ def _to_world(theta: float, body: Array) -> Array:
     """A body wrench (F_x, F_y, τ) with the force turned into the world frame."""
     c, s = math.cos(theta), math.sin(theta)
     return np.array([c * body[0] - s * body[1], s * body[0] + c * body[1], body[2]])
+
+
+def _to_body(theta: float, world: Array) -> Array:
+    """A wrench (F_x, F_y, τ) with the force turned from the world into the body frame."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([c * world[0] + s * world[1], -s * world[0] + c * world[1], world[2]])

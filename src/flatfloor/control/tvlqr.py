@@ -67,7 +67,12 @@ import scipy.linalg
 import scipy.linalg.lapack
 from numpy.typing import ArrayLike, NDArray
 
-from flatfloor.config import ControllerBase, TVLQRConfig, builtin_settings
+from flatfloor.config import (
+    ControllerBase,
+    LqrWeightsConfig,
+    TVLQRConfig,
+    builtin_settings,
+)
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.model.dynamics import jacobians
 from flatfloor.model.platform import NX, Platform
@@ -99,13 +104,48 @@ class LqrWeights:
     qf: Array | None
 
 
-def lqr_weights(platform: Platform, cfg: TVLQRConfig) -> LqrWeights:
-    """Q, R and Q_f of a controller config: the given diagonals, else Bryson's rule.
+def bryson_weights(cfg: LqrWeightsConfig, input_scales: ArrayLike) -> LqrWeights:
+    """Q, R and Q_f of a controller config: the given diagonals, else Bryson's rule,
+    Q_ii = 1 / (the config's largest acceptable error i)², R_jj = 1 / input_scales_j².
+
+    Parameters
+    ----------
+    cfg : the ``controller:`` section (its ``q``, ``r``, ``qf`` and ``max_*`` keys)
+    input_scales : shape (m,) — the largest acceptable value of each design input
 
     Raises
     ------
     ValueError : a given diagonal has the wrong length, or R has a zero entry (R must be
         positive definite).
+    """
+    pos, vel = cfg.max_position_error, cfg.max_velocity_error
+    ang, rate = math.radians(cfg.max_heading_error_deg), math.radians(
+        cfg.max_angular_rate_error_deg
+    )
+    bryson_q = 1.0 / np.array([pos, pos, ang, vel, vel, rate, cfg.max_wheel_speed_error]) ** 2
+    bryson_r = 1.0 / np.asarray(input_scales, dtype=float) ** 2
+
+    def diagonal(value: list[float], n: int, key: str) -> Array:
+        if len(value) != n:
+            raise ValueError(f"controller.{key}: expected {n} values, got {len(value)}")
+        return np.array(value, dtype=float)
+
+    q = diagonal(cfg.q, NX, "q") if cfg.q is not None else bryson_q
+    r = diagonal(cfg.r, bryson_r.size, "r") if cfg.r is not None else bryson_r
+    if np.any(r <= 0):
+        raise ValueError("controller.r: every entry must be positive (R must be invertible)")
+    qf = diagonal(cfg.qf, NX, "qf") if cfg.qf is not None else None
+    return LqrWeights(q=q, r=r, qf=qf)
+
+
+def lqr_weights(platform: Platform, cfg: TVLQRConfig) -> LqrWeights:
+    """Q, R and Q_f of the TVLQR (:func:`bryson_weights`), R over [τ, f_0 … f_{n-1}]: the
+    wheel torque limit and each thruster's thrust unless ``max_wheel_torque`` /
+    ``max_thrust`` are given.
+
+    Raises
+    ------
+    ValueError : as :func:`bryson_weights`.
     """
     max_thrust = (
         np.full(platform.n_thrusters, cfg.max_thrust)
@@ -115,24 +155,7 @@ def lqr_weights(platform: Platform, cfg: TVLQRConfig) -> LqrWeights:
     max_torque = (
         cfg.max_wheel_torque if cfg.max_wheel_torque is not None else platform.wheel_torque_limit
     )
-    pos, vel = cfg.max_position_error, cfg.max_velocity_error
-    ang, rate = math.radians(cfg.max_heading_error_deg), math.radians(
-        cfg.max_angular_rate_error_deg
-    )
-    bryson_q = 1.0 / np.array([pos, pos, ang, vel, vel, rate, cfg.max_wheel_speed_error]) ** 2
-    bryson_r = 1.0 / np.concatenate(([max_torque], max_thrust)) ** 2
-
-    def diagonal(value: list[float], n: int, key: str) -> Array:
-        if len(value) != n:
-            raise ValueError(f"controller.{key}: expected {n} values, got {len(value)}")
-        return np.array(value, dtype=float)
-
-    q = diagonal(cfg.q, NX, "q") if cfg.q is not None else bryson_q
-    r = diagonal(cfg.r, platform.nu, "r") if cfg.r is not None else bryson_r
-    if np.any(r <= 0):
-        raise ValueError("controller.r: every entry must be positive (R must be invertible)")
-    qf = diagonal(cfg.qf, NX, "qf") if cfg.qf is not None else None
-    return LqrWeights(q=q, r=r, qf=qf)
+    return bryson_weights(cfg, np.concatenate(([max_torque], max_thrust)))
 
 
 def discretise(a: ArrayLike, b: ArrayLike, period_s: float) -> tuple[Array, Array]:

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from flatfloor.errors import FlatfloorError
+from flatfloor.interrupts import interrupt_in
 from flatfloor.messages import topics
 from flatfloor.messages.types import Message, NodeEvents
 
@@ -234,20 +235,6 @@ class Executor:
 
 
 # ----------------------------------------------------------------------------- check_node
-
-
-def interrupt_in(error: BaseException) -> KeyboardInterrupt | None:
-    """The Ctrl-C or SIGTERM (:class:`~flatfloor.errors.Terminated`) behind ``error``, if
-    any: a signal handled while a compiled function (numba, a C extension) runs comes out of
-    it as a ``SystemError`` whose cause is the handler's exception."""
-    seen: set[int] = set()
-    cause: BaseException | None = error
-    while cause is not None and id(cause) not in seen:
-        if isinstance(cause, KeyboardInterrupt):
-            return cause
-        seen.add(id(cause))
-        cause = cause.__cause__ or cause.__context__
-    return None
 
 
 class NodeError(RuntimeError):
