@@ -952,6 +952,28 @@ class ScenarioConfig(Section):
         "t,x,y,theta[,vx,vy,omega]; flatfloor run track --trajectory FILE sets it")
 
 
+class Ros2Config(Section):
+    """The nodes as ROS 2 nodes over rmw_zenoh (``sim.runtime.ros2``; ``--ros2``; see
+    :mod:`flatfloor.runtime.ros2`)."""
+
+    enabled: Annotated[bool, Field(strict=True)] = Field(
+        False, description="speak rmw_zenoh's key layout, liveliness tokens and attachments, "
+        "so ROS 2 nodes see and talk to flatfloor's (--ros2)"
+    )
+    domain_id: Annotated[int, Field(strict=True, ge=0, le=232)] | None = Field(
+        None, description="ROS_DOMAIN_ID (null: $ROS_DOMAIN_ID, else 0; "
+        "--domain-id)"
+    )
+    router: str = Field(
+        "tcp/127.0.0.1:7447", description="the Zenoh router the nodes join (rmw_zenoh's "
+        "router; if none listens on this loopback endpoint, flatfloor starts one; --router)"
+    )
+    distro: Literal["humble", "jazzy", "kilted", "rolling"] | None = Field(
+        None, description="the ROS 2 distribution of the other nodes (null: $ROS_DISTRO, "
+        "else jazzy); humble's rmw_zenoh has no type hashes"
+    )
+
+
 class RuntimeConfig(Section):
     """How the nodes run (``sim.runtime``; see :mod:`flatfloor.running.zenoh`)."""
 
@@ -970,11 +992,14 @@ class RuntimeConfig(Section):
     startup_timeout: Positive = Field(
         120.0, description="zenoh: how long the node processes may take to come up [s]"
     )
+    ros2: Ros2Config = Ros2Config()
 
     @model_validator(mode="after")
     def _realtime_needs_processes(self) -> RuntimeConfig:
         if self.realtime and self.type != "zenoh":
             raise ValueError("realtime needs type: zenoh (--runtime zenoh)")
+        if self.ros2.enabled and self.type != "zenoh":
+            raise ValueError("ros2 needs type: zenoh (--runtime zenoh --ros2)")
         return self
 
 

@@ -19,7 +19,14 @@ from scipy.linalg import expm
 from scipy.stats import chi2
 
 from flatfloor.config import ObserverConfig, load_config
-from flatfloor.control.observer import KalmanFilter, MeasurementSync, measurement_covariance
+from flatfloor.control.nodes import ObserverNode
+from flatfloor.control.observer import (
+    KalmanFilter,
+    MeasurementSync,
+    _update_kernel,
+    _update_partial_kernel,
+    measurement_covariance,
+)
 from flatfloor.messages.types import MocapPose, PlatformState, WheelEncoder
 from flatfloor.model import se2
 from flatfloor.model.dynamics import jacobians, rk4_step, xdot
@@ -460,12 +467,12 @@ def test_nan_and_outlier_measurements_are_rejected_and_counted():
         if k == 50:
             y = np.full(7, np.nan)
         elif k == 60:
-            y[6] = np.nan
+            y[6] = np.nan  # no wheel speed: the other six are fused, by both filters
         elif k == 70:
             y[0] += 1.0  # a 1 m outlier
         elif k == 80:
             y[2] = se2.wrap(y[2] + np.pi / 2)
-        if k in (50, 60, 70, 80):
+        if k in (50, 70, 80):
             y_good = None  # the reference filter simply misses these
         bad.step(run.t[k], y, run.t[k], u)
         if k in (51, 71):
@@ -475,7 +482,7 @@ def test_nan_and_outlier_measurements_are_rejected_and_counted():
         y_prev = y
         np.testing.assert_array_equal(bad.x, good.x)
         np.testing.assert_array_equal(bad.P, good.P)
-    assert bad.rejected == 4 and good.rejected == 0
+    assert bad.rejected == 3 and good.rejected == 0
     assert bad.reinitialised == 0
 
 
@@ -497,6 +504,195 @@ def test_persistent_disagreement_reinitialises_from_the_measurements():
     for k in range(20):
         never.step(run.t[k], run.y[k], run.t[k], run.u[k - 1] if k else np.zeros(9))
     assert never.rejected == 20 and never.reinitialised == 0
+
+
+# ----------------------------------------------------------------------------- pose-only
+
+
+POSE_ONLY = np.array([0, 1, 2, 6])  # what a geometry_msgs/PoseStamped and the encoder give
+
+
+def test_pose_only_stream_estimates_the_velocity_through_the_node():
+    # constant velocity and spin, no command: a real motion capture publishing
+    # geometry_msgs/PoseStamped (MocapPose with NaN velocity) and the wheel encoder
+    v, w, speed = np.array([0.05, -0.03]), 0.02, 3.0
+    x_true0 = np.array([0.2, -0.1, 3.0, v[0], v[1], w, speed])
+    kf = make_filter()
+    node = ObserverNode(kf, PLATFORM, np.zeros(7), int(H * 1e9))
+    node.reset(0)
+    # start at rest with the pose measured once, the rates unknown to ±(0.1 m/s, 0.05 rad/s)
+    p0 = kf.R
+    p0[3, 3] = p0[4, 4] = 0.1**2
+    p0[5, 5] = 0.05**2
+    x0 = x_true0.copy()
+    x0[3:6] = 0.0
+    kf.reset(x0, p0, 0.0)
+    rng = np.random.default_rng(7)
+    sig = kf.R.diagonal() ** 0.5
+    n = 600
+    err, sd = np.empty((n, 7)), np.empty((n, 7))
+    for k in range(n):
+        t = k * H
+        t_ns = int(round(t * 1e9))
+        truth = x_true0 + t * np.r_[v, w, 0.0, 0.0, 0.0, 0.0]
+        theta = float(se2.wrap(truth[2] + sig[2] * rng.standard_normal()))
+        pose = MocapPose(t_ns, truth[:2] + sig[:2] * rng.standard_normal(2),
+                         yaw_quaternion(theta), theta, np.full(2, np.nan), math.nan)
+        enc = WheelEncoder(t_ns, speed + sig[6] * rng.standard_normal())
+        est = node.step(t_ns, {"mocap": pose, "encoder": enc})["estimate"]
+        err[k] = se2.diff(est.x, truth)
+        sd[k] = np.sqrt(np.diagonal(est.covariance))
+    assert kf.rejected == 0 and kf.inflated == 0 and kf.reinitialised == 0
+    assert node.missed == 0
+    # the truth has none of the process noise the filter assumes, so its P bounds the actual
+    # error (conservative): after the transient the rate errors are within 4 σ of P, whose σ
+    # is set by the pose noise (σ_p = 5 mm at 10 Hz over the filter's memory): a few mm/s
+    late = slice(n // 2, n)
+    assert np.all(np.abs(err[late, 3:6]) <= 4 * sd[late, 3:6])
+    assert sd[late, 3:5].max() < 0.005 and sd[late, 5].max() < 0.005
+    # root mean square within the σ of P (~3 mm/s), from a 0.05 m/s error at the start
+    assert np.sqrt(np.mean(err[late, 3:5] ** 2)) < sd[late, 3:5].max()
+    assert abs(np.mean(err[late, 3])) < 1e-3 and abs(np.mean(err[late, 4])) < 1e-3
+    # the position stays bounded throughout, at the level of the measurement noise
+    assert np.all(np.abs(err[10:, :2]) <= 4 * sd[10:, :2])
+    assert np.abs(err[10:, :2]).max() < 3 * sig[0]
+    assert np.abs(err[10:, 2]).max() < 3 * sig[2]
+
+
+def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    a = rng.normal(size=(n, n))
+    return a @ a.T / n + 0.1 * np.eye(n)
+
+
+def _numpy_update(x, p, y, r, idx):
+    """The Kalman update with H = the rows idx of I, in numpy."""
+    h = np.eye(len(x))[idx]
+    s = h @ p @ h.T + h @ r @ h.T
+    k = p @ h.T @ np.linalg.inv(s)
+    nu = h @ y - h @ x
+    nu[idx == 2] = se2.wrap(nu[idx == 2])
+    xn = x + k @ nu
+    xn[2] = se2.wrap(xn[2])
+    pn = (np.eye(len(x)) - k @ h) @ p
+    return xn, 0.5 * (pn + pn.T), float(nu @ np.linalg.solve(s, nu))
+
+
+@pytest.mark.parametrize(
+    "idx", [POSE_ONLY, np.array([0, 1, 2]), np.array([2]), np.array([0, 3, 5, 6]),
+            np.arange(6), np.arange(7)],
+)
+def test_partial_update_is_the_kalman_update_with_the_selected_rows(idx):
+    rng = np.random.default_rng(len(idx) + 10 * int(idx[0]))
+    for _ in range(5):
+        p, r = _random_spd(rng, 7), _random_spd(rng, 7)
+        x = rng.normal(size=7)
+        x[2] = 3.1
+        y = x + rng.normal(size=7)
+        y[2] = -3.1  # the heading innovation wraps: +0.083 rad, not −6.2
+        y_nan = np.full(7, np.nan)
+        y_nan[idx] = y[idx]
+        want = _numpy_update(x, p, y, r, idx)
+        got = _update_partial_kernel(x, p, y_nan, r, idx.astype(np.int64))
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+        assert got[2] == pytest.approx(want[2], rel=1e-12)
+    # through the filter, with its R: the same
+    kf = make_filter()
+    p0 = _random_spd(rng, 7) * 1e-3
+    x0 = rng.normal(size=7) * 0.1
+    kf.reset(x0, p0, 0.0)
+    y = x0 + rng.multivariate_normal(np.zeros(7), p0 + kf.R) * 0.1
+    y_nan = np.full(7, np.nan)
+    y_nan[idx] = y[idx]
+    kf.step(0.0, y_nan, 0.0, np.zeros(PLATFORM.nu))
+    want = _numpy_update(x0, p0, y, kf.R, idx)
+    np.testing.assert_allclose(kf.x, want[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(kf.P, want[1], rtol=0, atol=1e-12)
+    assert kf.rejected == 0
+
+
+def test_a_full_measurement_takes_the_unchanged_h_equals_i_update():
+    rng = np.random.default_rng(3)
+    kf = make_filter()
+    p, x = _random_spd(rng, 7) * 1e-4, rng.normal(size=7) * 0.1
+    y = x + rng.normal(size=7) * 0.01
+    want = _update_kernel(x, p, y, kf.R)
+    got = kf._update(x, p, y)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert got[2] == want[2] and got[3] == kf.gate
+
+
+@pytest.mark.parametrize("dof", [3, 4])  # the pose alone; the pose and the wheel speed
+def test_a_pose_only_measurement_is_gated_with_the_chi_square_of_its_dof(dof):
+    idx = np.arange(dof) if dof == 3 else POSE_ONLY
+    e = np.zeros(7)
+    e[[0, 1, 2]] = [1.0, -0.5, 0.3]  # the innovation direction (pose only)
+    probe = make_filter()
+    q = probe.gate_for(dof)
+    assert q == pytest.approx(chi2.isf(CFG.observer.gate_probability, dof))
+    assert q < probe.gate  # well below the 7-dof gate: the test tells the two apart
+    s = probe.R + probe.R  # S = P + R with the default P0 = R (diagonal)
+    unit = float(e[idx] @ np.linalg.solve(s[np.ix_(idx, idx)], e[idx]))
+
+    def measure(d2: float, **cfg: object) -> KalmanFilter:
+        kf = make_filter(**cfg)
+        kf.reset(np.zeros(7), t0=0.0)
+        y = np.full(7, np.nan)
+        y[idx] = math.sqrt(d2 / unit) * e[idx]
+        kf.step(0.0, y, 0.0, np.zeros(PLATFORM.nu))
+        return kf
+
+    below, above = measure(q * (1 - 1e-3), soft_gate=1.0), measure(q * (1 + 1e-3), soft_gate=1.0)
+    assert below.rejected == 0 and np.abs(below.x[:3]).max() > 0
+    assert above.rejected == 1 and np.array_equal(above.x, np.zeros(7))
+    # between the gate and soft_gate × the gate: fused with the prior inflated
+    soft = measure(q * 2.0)
+    assert soft.rejected == 0 and soft.inflated == 1
+    far = measure(q * CFG.observer.soft_gate * 1.01)
+    assert far.rejected == 1 and far.inflated == 0
+
+
+def test_a_measurement_with_no_finite_component_is_still_rejected():
+    run = simulate(40, 6)
+    bad, good = make_filter(max_rejections=3), make_filter(max_rejections=3)
+    for kf in (bad, good):
+        kf.reset(initial_estimate(run, 6))
+    for k in range(30):
+        u = run.u[k - 1] if k else np.zeros(9)
+        missing = 10 <= k < 20  # ten in a row, more than max_rejections
+        bad.step(run.t[k], np.full(7, np.nan) if missing else run.y[k], run.t[k], u)
+        good.step(run.t[k], None if missing else run.y[k], run.t[k], u)
+        np.testing.assert_array_equal(bad.x, good.x)
+        np.testing.assert_array_equal(bad.P, good.P)
+    assert bad.rejected == 10 and bad.reinitialised == 0 and good.rejected == 0
+
+
+def test_re_initialisation_from_pose_only_measurements_keeps_the_prior_rates():
+    kf = make_filter(max_rejections=3, soft_gate=1.0)
+    twin = make_filter()  # the same predictions without any measurement
+    x0 = np.array([0.5, 0.0, 0.0, 0.01, -0.02, 0.003, 1.0])  # 0.5 m off: gated out
+    for f in (kf, twin):
+        f.reset(x0, t0=0.0)
+    y = np.full(7, np.nan)
+    y[POSE_ONLY] = [0.0, 0.1, 0.2, 1.0]
+    u = np.zeros(PLATFORM.nu)
+    for k in range(1, 4):
+        kf.step(k * H, y.copy(), k * H, u)
+        twin.step(k * H, None, None, u)
+    assert kf.rejected == 3 and kf.reinitialised == 1
+    x, p, prior_x, prior_p = kf.x, kf.P, twin.x, twin.P
+    np.testing.assert_allclose(x[POSE_ONLY], y[POSE_ONLY], rtol=0, atol=1e-15)  # wrapped
+    rates = np.array([3, 4, 5])
+    np.testing.assert_array_equal(x[rates], prior_x[rates])  # not measured: the prior
+    np.testing.assert_array_equal(p[np.ix_(POSE_ONLY, POSE_ONLY)],
+                                  kf.R[np.ix_(POSE_ONLY, POSE_ONLY)])
+    np.testing.assert_array_equal(p[np.ix_(rates, rates)], prior_p[np.ix_(rates, rates)])
+    assert not p[np.ix_(POSE_ONLY, rates)].any()
+    # and it tracks on from there: the next pose-only samples are fused
+    for k in range(4, 10):
+        kf.step(k * H, y.copy(), k * H, u)
+    assert kf.rejected == 3 and kf.reinitialised == 1
 
 
 # ----------------------------------------------------------------------------- (6) determinism

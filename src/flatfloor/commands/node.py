@@ -41,6 +41,46 @@ def add_runtime_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true",
                    help="with --runtime zenoh: pace to the wall clock and count deadline "
                    "misses per node (sets sim.runtime.realtime)")
+    add_ros2_options(p)
+
+
+def add_ros2_options(p: argparse.ArgumentParser) -> None:
+    """``--ros2``, ``--domain-id``, ``--router`` and ``--ros-distro`` (``flatfloor run`` and
+    ``flatfloor node``)."""
+    p.add_argument("--ros2", action="store_true",
+                   help="with --runtime zenoh (run) or for a node: be ROS 2 nodes over "
+                   "rmw_zenoh, seen by ros2 node list / topic echo (sets "
+                   "sim.runtime.ros2.enabled)")
+    p.add_argument("--domain-id", metavar="N",
+                   help="with --ros2: ROS_DOMAIN_ID 0-232 (default $ROS_DOMAIN_ID or 0)")
+    p.add_argument("--router", metavar="ENDPOINT",
+                   help="with --ros2: the Zenoh router to join (default "
+                   f"{DEFAULT_CONNECT}, rmw_zenoh's; if none listens on that loopback "
+                   "endpoint, flatfloor starts one)")
+    p.add_argument("--ros-distro", choices=("humble", "jazzy", "kilted", "rolling"),
+                   help="with --ros2: the other nodes' ROS 2 distribution (default "
+                   "$ROS_DISTRO or jazzy; humble has no type hashes)")
+
+
+def ros2_overrides(args: argparse.Namespace) -> list[str]:
+    """The ``--set`` overrides of ``--ros2`` and its options; a one-line ConfigError for an
+    option without ``--ros2`` or a bad value."""
+    given = [f"--{o.replace('_', '-')}" for o in ("domain_id", "router", "ros_distro")
+             if getattr(args, o, None) is not None]
+    if not getattr(args, "ros2", False):
+        if given:
+            raise ConfigError(f"{given[0]}: only with --ros2")
+        return []
+    out = ["sim.runtime.ros2.enabled=true"]
+    if args.domain_id is not None:
+        from flatfloor.runtime.ros2 import check_domain_id
+
+        out.append(f"sim.runtime.ros2.domain_id={check_domain_id(args.domain_id)}")
+    if args.router is not None:
+        out.append(f"sim.runtime.ros2.router={check_endpoint(args.router, '--router')}")
+    if args.ros_distro is not None:
+        out.append(f"sim.runtime.ros2.distro={args.ros_distro}")
+    return out
 
 
 def add_node_parser(sub: Any, common: Any) -> None:
@@ -80,6 +120,7 @@ def add_node_parser(sub: Any, common: Any) -> None:
                    help="simulator: record the run into DIR (log.mcap, timeseries.csv, "
                    "metrics.json, events.json), built whole when the node stops")
     add_overwrite(p, "with --out: replace an earlier result in DIR")
+    add_ros2_options(p)
     p.add_argument("--lockstep", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--run-dir", help=argparse.SUPPRESS)
     p.add_argument("--stream", action="store_true", help=argparse.SUPPRESS)
@@ -137,14 +178,14 @@ def _say(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _open(args: argparse.Namespace, role: str) -> Any:
+def _open(args: argparse.Namespace, role: str, router: str = DEFAULT_CONNECT) -> Any:
     """The node's Zenoh session: a client of the router at its one ``--connect`` endpoint
-    (default :data:`DEFAULT_CONNECT`), that router started here if none listens on that
-    loopback endpoint; a peer with ``--listen``; the supervisor's client with
-    ``--lockstep``."""
+    (default ``router``: :data:`DEFAULT_CONNECT`, or ``--router`` with ``--ros2``), that
+    router started here if none listens on that loopback endpoint; a peer with
+    ``--listen``; the supervisor's client with ``--lockstep``."""
     from flatfloor.runtime.zenoh_transport import join_or_host_router, open_session
 
-    connect = tuple(args.connect) or (() if args.listen else (DEFAULT_CONNECT,))
+    connect = tuple(args.connect) or (() if args.listen else (router,))
     if args.lockstep or args.listen or len(connect) != 1:
         mode = "client" if args.lockstep or not args.listen else "peer"
         return open_session(mode, listen=tuple(args.listen), connect=connect)
@@ -177,6 +218,9 @@ def run_node(args: argparse.Namespace) -> int:
         overrides.append(f"floor.map={args.floor}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
+    ros2 = ros2_overrides(args)
+    if ros2:  # a node is always a process over Zenoh
+        overrides += ["sim.runtime.type=zenoh", *ros2]
     from flatfloor.config import load_config
 
     cfg = load_config(args.config or [], overrides)
@@ -221,15 +265,18 @@ def _serve(args: argparse.Namespace, setup: Any, initial: list[float] | None,
     from flatfloor.running import zenoh_node as pn
 
     pn.install_stop_handlers(watch_parent=args.lockstep)
-    session = _open(args, args.role)
+    ros2 = setup.cfg.sim.runtime.ros2
+    session = _open(args, args.role, ros2.router if ros2.enabled else DEFAULT_CONNECT)
     ns = args.namespace
+    run_token = Path(args.run_dir).name if args.lockstep and args.run_dir else ""
     report: dict[str, Any] | None = None
     status = 0
     try:
         if args.role == "planner":
             try:
                 report = pn.serve_planner(setup, session, ns,
-                                          duration_s=None if args.lockstep else args.duration)
+                                          duration_s=None if args.lockstep else args.duration,
+                                          graph=pn.graph_for(setup, session, ns))
             except (pn.Stop, KeyboardInterrupt):  # stopped while planning
                 pass
         elif args.role == "simulator":
@@ -247,7 +294,7 @@ def _serve(args: argparse.Namespace, setup: Any, initial: list[float] | None,
                 report = pn.serve_role(
                     args.role, setup, session, namespace=ns, lockstep=args.lockstep,
                     initial_state=initial, duration_s=args.duration,
-                    stamp_offset_ns=pn.epoch_offset(args.start_time),
+                    stamp_offset_ns=pn.epoch_offset(args.start_time), run_token=run_token,
                 )
             except pn.Stop:
                 pass

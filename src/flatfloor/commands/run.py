@@ -152,7 +152,9 @@ def run_overrides(args: argparse.Namespace) -> list[str]:
         overrides.append(f"sim.runtime.type={args.runtime}")
     if getattr(args, "realtime", False):
         overrides.append("sim.runtime.realtime=true")
-    return overrides + scenario_file_overrides(args)
+    from flatfloor.commands.node import ros2_overrides
+
+    return overrides + ros2_overrides(args) + scenario_file_overrides(args)
 
 
 def scenario_file_overrides(args: argparse.Namespace) -> list[str]:

@@ -79,12 +79,25 @@ Measurement (eq. (3)): ``y = x + v``, H = I, ``R = diag(σ_p², σ_p², σ_θ²,
 σ_w²)`` from the ``sensors:`` σ's. The heading innovation is wrapped. Update with the optimal
 gain ``K = P S⁻¹``, ``S = P + R``, and ``P⁺ = (I − K) P = R S⁻¹ P`` (symmetrised).
 
-Gating: a measurement with a non-finite entry, or whose Mahalanobis distance
-``νᵀ S⁻¹ ν`` exceeds the chi-square quantile (7 dof) at ``1 − cfg.gate_probability``, is
-rejected and counted (:attr:`KalmanFilter.rejected`); the step is then prediction-only. If
-``cfg.max_rejections`` finite measurements in a row are rejected, the filter concludes that
-its own estimate is what is wrong and re-initialises from the measurement (x̂ = y, P = R;
-counted in :attr:`KalmanFilter.reinitialised`).
+Partial measurements: the components of y that are not finite are not measured. A pose-only
+sample (a ``geometry_msgs/PoseStamped`` decodes to a :class:`MocapPose` with NaN velocity and
+angular velocity; a missing encoder joint gives a NaN wheel speed) is fused on its finite
+components f: H = the rows f of I, ``S = P_ff + R_ff``, ``K = P[:, f] S⁻¹``, ``x⁺ = x + K ν_f``,
+``P⁺ = (I − K H) P`` (symmetrised). The velocities are then estimated from the pose through
+the model. A full measurement takes the H = I path above, unchanged.
+
+Gating: a measurement whose Mahalanobis distance ``ν_fᵀ S⁻¹ ν_f`` exceeds the chi-square
+quantile at ``1 − cfg.gate_probability`` for as many degrees of freedom as it has finite
+components (7 for a full measurement, 4 for a pose with the wheel speed, …;
+:meth:`KalmanFilter.gate_for`), or that has no finite component at all, is rejected and
+counted (:attr:`KalmanFilter.rejected`); the step is then prediction-only. Between the gate
+and ``cfg.soft_gate`` times it, the prior is inflated to put the innovation on the gate and
+the measurement is fused (:attr:`KalmanFilter.inflated`). If ``cfg.max_rejections``
+measurements with finite components in a row are rejected, the filter concludes that its own
+estimate is what is wrong and re-initialises from the measurement: x̂ = y and P = R on the
+finite components, the prior (and its covariance) on the others, uncorrelated (counted in
+:attr:`KalmanFilter.reinitialised`). The initial estimate is the one given to
+:meth:`KalmanFilter.reset`, not a measurement.
 
 Speed: a step costs ~30–50 µs (the Jacobians from :mod:`flatfloor.model.dynamics` are a third
 of it); the 7 × 7 linear algebra runs in small numba kernels cached on disk, compiled once on
@@ -278,7 +291,8 @@ def _update_kernel(
     x: Array, p: Array, y: Array, r: Array
 ) -> tuple[Array, Array, float]:  # pragma: no cover - compiled
     """Kalman update with H = I: (x⁺, P⁺, νᵀ S⁻¹ ν). The distance is NaN if y is not finite
-    (and infinite if S is not positive definite); x and P are then returned unchanged.
+    (and infinite if S is not positive definite); x and P are then returned unchanged. A y with
+    some finite entries goes to :func:`_update_partial_kernel` instead.
 
     K = P S⁻¹, S = P + R; P⁺ = (I − K) P = R S⁻¹ P (symmetrised); ν has its heading wrapped.
     """
@@ -297,6 +311,46 @@ def _update_kernel(
     xn = x + _mv(p, w)
     xn[2] = _wrap(xn[2])
     pn = _mm(_mm(r, s_inv), p)
+    return xn, 0.5 * (pn + pn.T), d2
+
+
+@numba.njit(cache=True)
+def _update_partial_kernel(
+    x: Array, p: Array, y: Array, r: Array, idx: NDArray[np.int64]
+) -> tuple[Array, Array, float]:  # pragma: no cover - compiled
+    """Kalman update with the components ``idx`` of y only (H = the rows ``idx`` of I):
+    (x⁺, P⁺, ν_fᵀ S⁻¹ ν_f); the distance is infinite (x, P unchanged) if S is not positive
+    definite.
+
+    S = P_ff + R_ff, K = P[:, f] S⁻¹, ν_f = y_f − x_f (heading wrapped), x⁺ = x + K ν_f,
+    P⁺ = (I − K H) P = P − P[:, f] S⁻¹ P[f, :] (symmetrised).
+    """
+    n = x.shape[0]
+    m = idx.shape[0]
+    s = np.empty((m, m))
+    pcol = np.empty((n, m))  # P[:, f] = P Hᵀ
+    nu = np.empty(m)
+    for a in range(m):
+        ia = idx[a]
+        for b in range(m):
+            s[a, b] = p[ia, idx[b]] + r[ia, idx[b]]
+        for i in range(n):
+            pcol[i, a] = p[i, ia]
+        v = y[ia] - x[ia]
+        if ia == 2:
+            v = _wrap(v)
+        nu[a] = v
+    s_inv, ok = _spd_inverse(s)
+    if not ok:
+        return x, p, math.inf
+    w = _mv(s_inv, nu)
+    d2 = 0.0
+    for a in range(m):
+        d2 += nu[a] * w[a]
+    xn = x + _mv(pcol, w)
+    xn[2] = _wrap(xn[2])
+    gain = _mm(pcol, s_inv)  # K
+    pn = p - _mmt(gain, pcol)  # P − K (P Hᵀ)ᵀ = P − K H P
     return xn, 0.5 * (pn + pn.T), d2
 
 
@@ -357,6 +411,7 @@ class KalmanFilter:
         self.nu = platform.nu
         self._r = measurement_covariance(sensors_cfg)
         self._gate = float(chdtri(NX, cfg.gate_probability))  # the χ²(NX) quantile
+        self._gates = {NX: self._gate}  # χ² quantile by degrees of freedom (finite entries)
         self._history = max(cfg.history, self.period_s)
         # constant kinematic part of eq. (1): ∂ẋ/∂x with no force applied
         self._a0 = jacobians(np.zeros(NX), np.zeros(self.nu), platform)[0]
@@ -415,7 +470,9 @@ class KalmanFilter:
         Parameters
         ----------
         t : current time [s], not before the previous call
-        y : shape (7,) — [x, y, θ, ẋ, ẏ, θ̇, ω_w] measured, or None (prediction only)
+        y : shape (7,) — [x, y, θ, ẋ, ẏ, θ̇, ω_w] measured, or None (prediction only);
+            NaN entries are not measured (a pose-only sample has NaN velocities): the finite
+            ones are fused
         y_time : when ``y`` was taken [s], in [t − cfg.history, t]; None means ``t``. Older
             measurements are ignored and counted in :attr:`stale`
         u_sent : shape (1 + n,) — [τ, f_0 … f_{n-1}] in [N m, N …], the command held over the
@@ -468,7 +525,7 @@ class KalmanFilter:
 
     @property
     def rejected(self) -> int:
-        """Measurements rejected (non-finite or gated out) since the last reset."""
+        """Measurements rejected (no finite component, or gated out) since the last reset."""
         return self._rejected
 
     @property
@@ -488,8 +545,19 @@ class KalmanFilter:
 
     @property
     def gate(self) -> float:
-        """Mahalanobis distance squared above which a measurement is rejected."""
+        """Mahalanobis distance squared above which a full (7-component) measurement is
+        rejected; see :meth:`gate_for` for one with fewer finite components."""
         return self._gate
+
+    def gate_for(self, dof: int) -> float:
+        """The gate of a measurement with ``dof`` finite components: the χ²(dof) quantile at
+        ``1 − cfg.gate_probability`` (:attr:`gate` for a full measurement)."""
+        gate = self._gates.get(dof)
+        if gate is None:
+            if not 1 <= dof <= NX:
+                raise ValueError(f"dof must be in [1, {NX}], got {dof}")
+            gate = self._gates[dof] = float(chdtri(dof, self.cfg.gate_probability))
+        return gate
 
     @property
     def R(self) -> Array:
@@ -561,14 +629,14 @@ class KalmanFilter:
             return
         node.seen = True
         y = np.array(y_in, dtype=float).reshape(NX)
-        x, p, d2 = _update_kernel(node.x_prior, node.p_prior, y, self._r)
-        if d2 > self._gate and d2 <= self._gate * self.cfg.soft_gate:
+        x, p, d2, gate = self._update(node.x_prior, node.p_prior, y)
+        if d2 > gate and d2 <= gate * self.cfg.soft_gate:
             # the prediction is worse than its covariance says (model mismatch): inflate the
             # prior so the innovation sits on the gate, and fuse
-            x, p, _ = _update_kernel(node.x_prior, node.p_prior * (d2 / self._gate), y, self._r)
+            x, p, _, _ = self._update(node.x_prior, node.p_prior * (d2 / gate), y)
             self._inflated += 1
-            d2 = self._gate
-        if d2 <= self._gate:
+            d2 = gate
+        if d2 <= gate:
             self._consecutive = 0
             node.y, node.x, node.p = y, x, p
         else:
@@ -600,16 +668,49 @@ class KalmanFilter:
         nodes.insert(j + 1, new)
         return j + 1
 
+    def _update(self, x: Array, p: Array, y: Array) -> tuple[Array, Array, float, float]:
+        """Kalman update with the finite components of y: (x⁺, P⁺, d², gate of its dof).
+
+        A full measurement goes through :func:`_update_kernel` (H = I); one with some
+        non-finite entries (a ``geometry_msgs/PoseStamped`` has no velocities) through
+        :func:`_update_partial_kernel` with H the rows of I where y is finite; one with no
+        finite entry gives d² = NaN and (x, P) unchanged.
+        """
+        xn, pn, d2 = _update_kernel(x, p, y, self._r)
+        if not math.isnan(d2):  # y finite: the full update, as it always was
+            return xn, pn, d2, self._gate
+        idx = np.flatnonzero(np.isfinite(y))
+        if idx.size == 0:
+            return x, p, math.nan, self._gate
+        xn, pn, d2 = _update_partial_kernel(x, p, y, self._r, idx)
+        return xn, pn, d2, self.gate_for(idx.size)
+
+    def _reinit_estimate(self, x_prior: Array, p_prior: Array, y: Array) -> tuple[Array, Array]:
+        """The estimate re-initialised from y: x̂ = y, P = R where y is finite; the prior (and
+        its covariance) for the components y does not measure, uncorrelated with the rest."""
+        finite = np.isfinite(y)
+        if finite.all():
+            x = y.copy()
+            x[2] = wrap(x[2])
+            return x, self._r.copy()
+        x = x_prior.copy()
+        x[finite] = y[finite]
+        x[2] = wrap(x[2])
+        p = p_prior.copy()
+        p[finite, :] = 0.0
+        p[:, finite] = 0.0
+        both = np.ix_(finite, finite)
+        p[both] = self._r[both]
+        return x, p
+
     def _fuse(self, node: _Node) -> None:
         """Node estimate from its prediction and the measurement already accepted there."""
         if node.y is None:
             node.x, node.p = node.x_prior, node.p_prior
         elif node.reinit:
-            x = node.y.copy()
-            x[2] = wrap(x[2])
-            node.x, node.p = x, self._r.copy()
+            node.x, node.p = self._reinit_estimate(node.x_prior, node.p_prior, node.y)
         else:
-            node.x, node.p, _ = _update_kernel(node.x_prior, node.p_prior, node.y, self._r)
+            node.x, node.p, _, _ = self._update(node.x_prior, node.p_prior, node.y)
 
     def _prune(self, t: float) -> None:
         """Forget nodes that no measurement within the history can reach."""
@@ -631,7 +732,8 @@ class MeasurementSync:
     ``y_time`` [s] for :meth:`KalmanFilter.step`, or ``(None, None)`` when there is no new
     pose or no encoder reading yet. The encoder speed at the pose's stamp is the reading with
     that stamp, else linearly interpolated between the readings around it (the nearest one
-    outside their span).
+    outside their span). A pose without velocities (``geometry_msgs/PoseStamped``) gives NaN
+    ``ẋ, ẏ, θ̇`` in y, which :meth:`KalmanFilter.step` does not fuse (it fuses the rest).
 
     Parameters
     ----------

@@ -40,7 +40,7 @@ Encoding: CDR, little endian (the 4-byte encapsulation header ``00 01 00 00``), 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import cache
 from typing import Any
 
@@ -71,10 +71,12 @@ from flatfloor.messages.types import (
 from flatfloor.model.se2 import quaternion_yaw
 
 __all__ = [
-    "BODY_FRAME", "DECODABLE_TYPES", "MESSAGE_ENCODING", "ROS_TYPES", "SCHEMA_ENCODING",
-    "TOPICS", "VIEWS", "WHEEL_JOINT", "WORLD_FRAME", "PlantStats", "RosDecodeError", "decode",
-    "encode", "encode_references", "encoder_for", "msg_definition", "path_message",
-    "ros_schema", "ros_type", "schema_text", "tf_message", "to_ros",
+    "BODY_FRAME", "DECODABLE_TYPES", "MESSAGE_ENCODING", "PLAN_SERVICE_TYPE", "PlantStats",
+    "ROS_TYPES", "RosDecodeError", "SCHEMA_ENCODING", "TOPICS", "VIEWS", "WHEEL_JOINT",
+    "WORLD_FRAME", "decode", "decode_fields", "decode_plan_request", "decode_plan_response",
+    "encode", "encode_fields", "encode_plan_request", "encode_plan_response", "encode_references",
+    "encoder_for", "mocap_parts", "msg_definition", "odometry_message", "path_message",
+    "ros_schema", "ros_type", "schema_text", "tf_message", "to_ros", "twist_of",
 ]
 
 WORLD_FRAME = "world"
@@ -367,6 +369,50 @@ def path_message(traj: PlannedTrajectory, max_poses: int = 2000) -> bytes:
                                    "poses": poses})
 
 
+def encode_fields(type_name: str, fields: Mapping[str, Any]) -> bytes:
+    """Any ROS 2 type this module knows the definition of (``pkg/Type``), from the nested
+    dict of its fields, as CDR bytes (e.g. ``rosgraph_msgs/Clock``, a service's
+    ``..._Request``)."""
+    return _serializer(normalise_type(type_name))(fields)
+
+
+def decode_fields(type_name: str, data: bytes | memoryview) -> Any:
+    """The fields of a CDR message of any ROS 2 type this module knows (nested objects, as
+    mcap_ros2 decodes them); :class:`RosDecodeError` for bytes that are not one."""
+    name = normalise_type(type_name)
+    raw = bytes(data)
+    if len(raw) < 4 or raw[:2] not in _ENCAPSULATIONS:
+        raise RosDecodeError(f"{name}: not a CDR message (bad encapsulation header)")
+    try:
+        return _deserializer(name)(raw)
+    except Exception as e:  # the decoder raises struct, index, value or Unicode errors
+        raise RosDecodeError(f"{name}: cannot decode the message ({e})") from None
+
+
+def mocap_parts(m: MocapPose) -> tuple[bytes, bytes]:
+    """A motion-capture sample as the two standard messages a ROS 2 motion capture
+    publishes: (``geometry_msgs/PoseStamped``, ``geometry_msgs/TwistStamped``) CDR bytes."""
+    f = _mocap_fields(m)
+    return (_serializer("geometry_msgs/PoseStamped")(f["pose"]),
+            _serializer("geometry_msgs/TwistStamped")(f["twist"]))
+
+
+def twist_of(data: bytes | memoryview) -> tuple[int, NDArray[np.float64], float]:
+    """(stamp [ns], world-frame velocity (2,) [m/s], yaw rate [rad/s]) of a
+    ``geometry_msgs/TwistStamped``; :class:`RosDecodeError` for bytes that are not one."""
+    r = decode_fields("geometry_msgs/TwistStamped", data)
+    tw = r.twist
+    return _stamp(r.header), np.array([tw.linear.x, tw.linear.y]), float(tw.angular.z)
+
+
+def odometry_message(m: StateEstimate | PlatformState) -> bytes:
+    """``nav_msgs/Odometry`` of an estimate (with its covariances) or of the truth: the
+    standard view of the state (``world`` → ``base_link``, twist in the body frame)."""
+    fields = (_state_estimate_fields(m) if isinstance(m, StateEstimate)
+              else _platform_state_fields(m))
+    return _serializer("nav_msgs/Odometry")(fields["odometry"])
+
+
 # ----------------------------------------------------------------------------- from ROS 2
 
 
@@ -493,6 +539,40 @@ _READERS: dict[str, Callable[[Any], Message]] = {
     **{alt: _FROM_ALTERNATE[alt] for s in MESSAGES.values() for alt in s.alternates},
 }
 """ROS 2 type → its fields (as mcap_ros2 decodes them) → a flatfloor message."""
+
+PLAN_SERVICE_TYPE = "flatfloor_msgs/srv/PlanTrajectory"
+"""The planner's ROS 2 service type (``flatfloor/msg/srv/PlanTrajectory.srv``)."""
+_PLAN_REQUEST = "flatfloor_msgs/PlanTrajectory_Request"
+_PLAN_RESPONSE = "flatfloor_msgs/PlanTrajectory_Response"
+
+
+def encode_plan_request(scenario: str = "") -> bytes:
+    """A ``PlanTrajectory`` request (CDR): "" for the planner's own plan, or a scenario."""
+    return encode_fields(_PLAN_REQUEST, {"scenario": scenario})
+
+
+def decode_plan_request(data: bytes | memoryview) -> str:
+    """The scenario a ``PlanTrajectory`` request asks for ("" for the planner's own)."""
+    return str(decode_fields(_PLAN_REQUEST, data).scenario)
+
+
+def encode_plan_response(traj: PlannedTrajectory | None, plan_time_s: float = 0.0,
+                         message: str = "") -> bytes:
+    """A ``PlanTrajectory`` response (CDR): the plan, or (``traj`` None) why there is none."""
+    trajectory = (_trajectory_fields(traj) if traj is not None
+                  else {"header": _header(0, WORLD_FRAME), "knots": []})
+    return encode_fields(_PLAN_RESPONSE, {
+        "success": traj is not None, "message": message, "plan_time_s": float(plan_time_s),
+        "trajectory": trajectory})
+
+
+def decode_plan_response(data: bytes | memoryview
+                         ) -> tuple[PlannedTrajectory | None, float, str]:
+    """(the plan or None, planning time [s], message) of a ``PlanTrajectory`` response."""
+    r = decode_fields(_PLAN_RESPONSE, data)
+    traj = _trajectory_from(r.trajectory) if r.success else None
+    return traj, float(r.plan_time_s), str(r.message)
+
 
 _GROWN = {"flatfloor_msgs/PlantStats": 16}
 """Types that gained trailing float64 fields, and their bytes: the older, shorter form (a log

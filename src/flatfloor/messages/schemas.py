@@ -48,9 +48,19 @@ STANDARD_DEFINITIONS: dict[str, str] = {
         "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
         "float64[] effort\n"
     ),
+    "std_msgs/String": "string data\n",
+    "rosgraph_msgs/Clock": "builtin_interfaces/Time clock\n",
+    # the first field of every service's _Event message (so part of every service's type hash)
+    "service_msgs/ServiceEventInfo": (
+        "uint8 REQUEST_SENT = 0\nuint8 REQUEST_RECEIVED = 1\n"
+        "uint8 RESPONSE_SENT = 2\nuint8 RESPONSE_RECEIVED = 3\n"
+        "uint8 event_type\nbuiltin_interfaces/Time stamp\nchar[16] client_gid\n"
+        "int64 sequence_number\n"
+    ),
 }
-"""The standard ROS 2 definitions our messages use, and the standard sensor types a
-platform's own messages may be (field lists as in ROS 2 Humble/Jazzy)."""
+"""The standard ROS 2 definitions our messages use, the standard sensor types a platform's
+own messages may be, and the types of ROS 2's clock, of ``std_msgs/String`` and of service
+events (fields, their order and types as in ROS 2 Jazzy; comments left out)."""
 
 OWN_PACKAGE = "flatfloor_msgs"
 """The ROS 2 package of our own types (the ``.msg`` files in ``flatfloor/msg/``)."""
@@ -71,20 +81,65 @@ def has_definition(type_name: str) -> bool:
 
 
 def msg_definition(type_name: str) -> str:
-    """The ``.msg`` text of one ROS 2 type (ours from ``flatfloor/msg/``, or a standard one).
+    """The ``.msg`` text of one ROS 2 type (ours from ``flatfloor/msg/``, or a standard one);
+    ``flatfloor_msgs/Name_Request`` and ``flatfloor_msgs/Name_Response`` are the request and
+    the response of our service ``flatfloor_msgs/srv/Name`` (:func:`srv_definition`).
 
     Raises
     ------
     KeyError : neither a standard type of :data:`STANDARD_DEFINITIONS` nor one of our
-        ``.msg`` files
+        ``.msg`` files nor the request or response of one of our ``.srv`` files
     """
     if type_name in STANDARD_DEFINITIONS:
         return STANDARD_DEFINITIONS[type_name]
     pkg, _, name = type_name.partition("/")
-    path = resources.files("flatfloor").joinpath("msg", f"{name}.msg")
-    if pkg != OWN_PACKAGE or not name or "/" in name or not path.is_file():
+    if pkg != OWN_PACKAGE or not name or "/" in name:
         raise KeyError(f"unknown ROS 2 type {type_name!r}")
-    return path.read_text("utf-8")
+    path = resources.files("flatfloor").joinpath("msg", f"{name}.msg")
+    if path.is_file():
+        return path.read_text("utf-8")
+    for suffix, part in (("_Request", 0), ("_Response", 1)):
+        srv = name.removesuffix(suffix)
+        if srv != name and srv:
+            try:
+                return srv_definition(f"{pkg}/srv/{srv}")[part]
+            except KeyError:
+                break
+    raise KeyError(f"unknown ROS 2 type {type_name!r}")
+
+
+def split_srv(text: str) -> tuple[str, str]:
+    """The request and the response texts of a ``.srv`` text (the parts before and after its
+    ``---`` line, each ending in a newline unless empty).
+
+    Raises
+    ------
+    ValueError : the text has not exactly one ``---`` line
+    """
+    lines = text.splitlines()
+    cuts = [i for i, line in enumerate(lines) if line.strip() == "---"]
+    if len(cuts) != 1:
+        raise ValueError(f"a .srv text has one '---' line, this one has {len(cuts)}")
+    join = lambda part: "".join(f"{line}\n" for line in part)  # noqa: E731
+    return join(lines[:cuts[0]]), join(lines[cuts[0] + 1:])
+
+
+def srv_definition(srv_name: str) -> tuple[str, str]:
+    """The request and the response texts of one of our services (``flatfloor_msgs/srv/Name``,
+    from ``flatfloor/msg/srv/Name.srv``); :func:`msg_definition` gives the same texts as the
+    pseudo-types ``flatfloor_msgs/Name_Request`` and ``flatfloor_msgs/Name_Response``.
+
+    Raises
+    ------
+    KeyError : not one of our ``.srv`` files
+    """
+    pkg, interface, name = (srv_name.split("/") + ["", ""])[:3]
+    if srv_name.count("/") != 2 or pkg != OWN_PACKAGE or interface != "srv" or not name:
+        raise KeyError(f"unknown ROS 2 service {srv_name!r}")
+    path = resources.files("flatfloor").joinpath("msg", "srv", f"{name}.srv")
+    if not path.is_file():
+        raise KeyError(f"unknown ROS 2 service {srv_name!r}")
+    return split_srv(path.read_text("utf-8"))
 
 
 def field_types(text: str) -> list[str]:

@@ -1,4 +1,5 @@
-# flatfloor_msgs: flatfloor's own ROS 2 message types (the .msg files beside this file).
+# flatfloor_msgs: flatfloor's own ROS 2 message types (the .msg files beside this file) and
+# services (srv/*.srv; rosidl adds their service_msgs dependency itself).
 # Copy or link this folder into a ROS 2 workspace's src/ and build it with colcon.
 cmake_minimum_required(VERSION 3.8)
 project(flatfloor_msgs)
@@ -21,6 +22,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "Trajectory.msg"
   "PlantStats.msg"
   "NodeEvents.msg"
+  "srv/PlanTrajectory.srv"
   DEPENDENCIES std_msgs geometry_msgs nav_msgs
 )
 ament_package()

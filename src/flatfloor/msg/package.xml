@@ -4,8 +4,9 @@
   <name>flatfloor_msgs</name>
   <version>0.1.0</version>
   <description>Message types of flatfloor (air-bearing platforms on flat-floor testbeds): thruster
-    and wheel commands, control requests, references, trajectories, states and estimates. Build
-    this folder in a ROS 2 workspace to play and echo flatfloor's MCAP logs with ros2 bag.</description>
+    and wheel commands, control requests, references, trajectories, states and estimates, and the
+    planner's service (srv/PlanTrajectory.srv). Build this folder in a ROS 2 workspace to play
+    and echo flatfloor's MCAP logs with ros2 bag and to call the planner.</description>
   <maintainer email="flatfloor@example.invalid">flatfloor</maintainer>
   <license>Apache-2.0</license>
   <buildtool_depend>ament_cmake</buildtool_depend>

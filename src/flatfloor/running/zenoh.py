@@ -60,6 +60,7 @@ from flatfloor.running.zenoh_node import (
 from flatfloor.runtime.zenoh_transport import (
     TransportError,
     free_loopback_port,
+    join_or_host_router,
     loopback_endpoint,
     open_session,
     topic_key,
@@ -252,7 +253,17 @@ def run_zenoh(
     config_file.write_text(yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
 
     session, endpoint = None, ""
-    for _attempt in range(5):  # another program may take the free port first
+    ros2 = cfg.sim.runtime.ros2
+    if ros2.enabled:  # the ROS 2 graph's router (rmw_zenoh's), or one started here
+        endpoint = ros2.router
+        try:
+            session, hosting = join_or_host_router(endpoint)
+        except TransportError:
+            shutil.rmtree(run_dir, ignore_errors=True)
+            raise
+        say(f"zenoh: ROS 2 nodes on the router at {endpoint}" +
+            (" (none listened there: started it, 127.0.0.1 only)" if hosting else ""))
+    for _attempt in range(0 if ros2.enabled else 5):  # another may take the free port first
         endpoint = loopback_endpoint(free_loopback_port())
         try:
             session = open_session("router", listen=(endpoint,))

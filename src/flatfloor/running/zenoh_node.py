@@ -42,6 +42,7 @@ from flatfloor.analysis.recorder import KEEP_SAMPLES, EventRecorder, Recorder, e
 from flatfloor.config import config_to_dict
 from flatfloor.control.nodes import message_trajectory, trajectory_message
 from flatfloor.control.trajectory import Trajectory
+from flatfloor.errors import ConfigError
 from flatfloor.io.mcap_log import (
     LOG_NAME,
     PARTIAL_LOG_NAME,
@@ -50,6 +51,14 @@ from flatfloor.io.mcap_log import (
     start_metadata,
 )
 from flatfloor.io.outputs import TimeseriesWriter, write_json
+from flatfloor.messages.ros import (
+    PLAN_SERVICE_TYPE,
+    decode_plan_request,
+    decode_plan_response,
+    encode_fields,
+    encode_plan_request,
+    encode_plan_response,
+)
 from flatfloor.messages.topics import PLANNER_TRAJECTORY
 from flatfloor.messages.types import Message, PlannedTrajectory
 from flatfloor.running.description import RunDescription
@@ -57,6 +66,14 @@ from flatfloor.running.nodes import build_nodes, node_names, simulator_node_name
 from flatfloor.running.outcome import run_events, run_outcome, run_stream
 from flatfloor.running.planning import plan_mission
 from flatfloor.runtime.node import NS_PER_S, Executor, Node
+from flatfloor.runtime.ros2 import (
+    Ros2Graph,
+    Ros2Options,
+    default_distro,
+    default_domain_id,
+    pack_attachment,
+    unpack_attachment,
+)
 from flatfloor.runtime.zenoh_transport import (
     MESSAGE_TYPES,
     Deadlines,
@@ -86,6 +103,9 @@ ROLES = ("planner", "observer", "controller", "modulator", "simulator")
 REMOTE_NODES = ("observer", "controller", "modulator")
 """The nodes the simulator steps over Zenoh."""
 PLANNER_SERVICE = "/planner/get_trajectory"
+ROS2_PLANNER_SERVICE = "/planner/plan_trajectory"
+"""The planner's ROS 2 service (``flatfloor_msgs/srv/PlanTrajectory``) with ``--ros2``."""
+CLOCK_TOPIC = "/clock"
 STATUS_KEY = "_flatfloor/status"
 TICKS_KEY = "_flatfloor/ticks"
 RESULT_ARRAYS = "result.npz"
@@ -120,11 +140,56 @@ def install_stop_handlers(watch_parent: bool) -> None:
 # ----------------------------------------------------------------------------- planner
 
 
+def graph_for(desc: RunDescription, session: Any, namespace: str = "",
+              run_token: str = "") -> Ros2Graph | None:
+    """This process's ROS 2 graph when the run's ``sim.runtime.ros2`` is enabled, else None.
+
+    ``namespace`` is then the nodes' ROS namespace; ``run_token`` (lock-step runs) what the
+    run's GIDs are made from."""
+    r = desc.cfg.sim.runtime.ros2
+    if not r.enabled:
+        return None
+    opts = Ros2Options(
+        domain_id=r.domain_id if r.domain_id is not None else default_domain_id(),
+        router=r.router, distro=r.distro or default_distro(), namespace=namespace,
+        run_token=run_token)
+    return Ros2Graph(session, opts)
+
+
+def _fetch_ros2(graph: Ros2Graph, client_node: str, timeout_s: float
+                ) -> tuple[PlannedTrajectory, float]:
+    """The plan, from the ROS 2 service (a get with target ALL_COMPLETE, retrying while the
+    planner plans)."""
+    client = graph.node(client_node).client(ROS2_PLANNER_SERVICE, PLAN_SERVICE_TYPE)
+    deadline = time.monotonic() + timeout_s
+    seq = 0
+    while True:
+        seq += 1
+        replies = graph.session.get(
+            client.key, payload=encode_plan_request(""), target=zenoh.QueryTarget.ALL_COMPLETE,
+            attachment=pack_attachment(seq, client.gid), timeout=min(5.0, timeout_s))
+        for reply in replies:
+            if reply.ok is None:
+                raise TransportError(f"planner: {bytes(reply.err.payload.to_bytes())!r}")
+            traj, plan_time, message = decode_plan_response(bytes(reply.ok.payload.to_bytes()))
+            if traj is None:
+                raise TransportError(f"planner: no plan: {message}")
+            return traj, plan_time
+        if time.monotonic() > deadline:
+            raise NodeLost("planner", f"did not answer {ROS2_PLANNER_SERVICE} in "
+                           f"{timeout_s:g} s")
+        time.sleep(0.05)
+
+
 def fetch_trajectory(
-    session: Any, namespace: str, timeout_s: float
+    session: Any, namespace: str, timeout_s: float, graph: Ros2Graph | None = None,
+    client_node: str = "",
 ) -> tuple[PlannedTrajectory, float]:
     """Ask the planner for the trajectory (retrying while it plans); return it and the
-    planning time [s]."""
+    planning time [s]. With ``graph``, over the ROS 2 service, as the ROS 2 node
+    ``client_node``."""
+    if graph is not None:
+        return _fetch_ros2(graph, client_node, timeout_s)
     key = topic_key(PLANNER_SERVICE, namespace)
     deadline = time.monotonic() + timeout_s
     while True:
@@ -145,19 +210,65 @@ PLANNER_POLL_S = 0.01
 """How often the planner looks for trajectory requests [s] (it answers each at the next)."""
 
 
+def plan_scenario(desc: RunDescription, scenario: str) -> tuple[PlannedTrajectory, float]:
+    """The plan of another tracking scenario with the run's platform, floor and weights (a
+    ``PlanTrajectory`` request naming it); a :class:`ConfigError` names a bad one."""
+    from flatfloor.running.description import describe
+    from flatfloor.scenarios import registry
+
+    if scenario not in registry.names():
+        raise ConfigError(f"scenario {scenario!r}: not one of {', '.join(registry.names())}")
+    other = describe(scenario, desc.cfg, check_roles=False)
+    if other.mission is None:
+        raise ConfigError(f"scenario {scenario!r}: has no mission to plan")
+    traj, plan_time = plan_mission(other)
+    return trajectory_message(0, traj), plan_time
+
+
+def _answer_ros2(desc: RunDescription, query: Any, own: bytes) -> None:
+    """Answer one ``PlanTrajectory`` request: the reply carries the request's sequence
+    number and client GID (a fresh timestamp), as rmw_zenoh's service replies do."""
+    att = query.attachment
+    got = unpack_attachment(bytes(att.to_bytes())) if att is not None else None
+    try:
+        scenario = decode_plan_request(bytes(query.payload.to_bytes())) if query.payload else ""
+        if scenario:
+            msg, plan_time = plan_scenario(desc, scenario)
+            payload = encode_plan_response(msg, plan_time)
+        else:
+            payload = own
+    except Exception as e:  # a bad request: answered, never fatal
+        payload = encode_plan_response(None, 0.0, str(e).splitlines()[0] if str(e) else
+                                       type(e).__name__)
+    reply_att = pack_attachment(got[0], got[2]) if got is not None else None
+    query.reply(query.key_expr, payload, attachment=reply_att)
+
+
 def serve_planner(desc: RunDescription, session: Any, namespace: str,
-                  duration_s: float | None = None) -> dict[str, Any]:
+                  duration_s: float | None = None, graph: Ros2Graph | None = None
+                  ) -> dict[str, Any]:
     """Plan the mission, then answer trajectory requests for ``duration_s`` after planning
     (None: until stopped, by :class:`Stop` or Ctrl-C); return its report: the planning
-    time, the plan's knots and span, and the requests answered."""
+    time, the plan's knots and span, and the requests answered.
+
+    With ``graph`` the planner is the ROS 2 node ``planner``: the requests are those of its
+    service ``/planner/plan_trajectory`` (``flatfloor_msgs/srv/PlanTrajectory``, a complete
+    queryable), and ``/planner/trajectory`` (with ``/planner/path``) is published once."""
     traj, plan_time = plan_mission(desc)
     msg = trajectory_message(0, traj)
-    payload = encode_message(msg)
-    meta = pack_json({"plan_time_s": plan_time})
-    service = session.declare_queryable(topic_key(PLANNER_SERVICE, namespace))
-    TopicWriter(session, "/planner/trajectory", PlannedTrajectory, namespace=namespace).publish(
-        msg
-    )
+    if graph is not None:
+        node = graph.node("planner")
+        entity = node.service(ROS2_PLANNER_SERVICE, PLAN_SERVICE_TYPE)
+        service = session.declare_queryable(entity.key, complete=True)
+        own = encode_plan_response(msg, plan_time)
+        writer = TopicWriter(session, PLANNER_TRAJECTORY, PlannedTrajectory, ros2=node)
+    else:
+        payload = encode_message(msg)
+        meta = pack_json({"plan_time_s": plan_time})
+        service = session.declare_queryable(topic_key(PLANNER_SERVICE, namespace))
+        writer = TopicWriter(session, PLANNER_TRAJECTORY, PlannedTrajectory,
+                             namespace=namespace)
+    writer.publish(msg)
     served = 0
     end = None if duration_s is None else time.monotonic() + duration_s
     try:
@@ -166,13 +277,19 @@ def serve_planner(desc: RunDescription, session: Any, namespace: str,
             if query is None:
                 time.sleep(PLANNER_POLL_S)
                 continue
-            query.reply(query.key_expr, payload, attachment=meta)
+            if graph is not None:
+                _answer_ros2(desc, query, own)
+            else:
+                query.reply(query.key_expr, payload, attachment=meta)
             query.drop()
             served += 1
     except (Stop, KeyboardInterrupt):
         pass
     finally:
         service.undeclare()
+        writer.close()
+        if graph is not None:
+            graph.close()
     return {"role": "planner", "plan_time_s": plan_time, "knots": len(msg.t),
             "plan_span_s": float(msg.t[-1] - msg.t[0]) if len(msg.t) else 0.0,
             "requests_answered": served, "deadlines": {}, "topics": {}}
@@ -195,6 +312,7 @@ def build_role_node(
     session: Any,
     namespace: str,
     initial_state: list[float] | None = None,
+    graph: Ros2Graph | None = None,
 ) -> tuple[Node, dict[str, Message]]:
     """The node of ``observer``, ``controller`` or ``modulator`` and the inputs it is given
     rather than reading a topic (the controller's trajectory)."""
@@ -202,7 +320,7 @@ def build_role_node(
     given: dict[str, Message] = {}
     traj = None
     if role == "controller" or (role == "observer" and initial_state is None):
-        traj_msg, _ = fetch_trajectory(session, namespace, timeout)
+        traj_msg, _ = fetch_trajectory(session, namespace, timeout, graph, role)
         traj = _start_state(None, traj_msg)
         if role == "controller":
             given["trajectory"] = traj_msg
@@ -222,13 +340,17 @@ def serve_role(
     initial_state: list[float] | None = None,
     duration_s: float | None = None,
     stamp_offset_ns: int = 0,
+    run_token: str = "",
 ) -> dict[str, Any]:
     """Run the node of ``role`` (observer, controller, modulator) until the run's end
-    (lock-step) or ``duration_s`` / a signal (wall clock); return its report."""
-    node, given = build_role_node(role, desc, session, namespace, initial_state)
+    (lock-step) or ``duration_s`` / a signal (wall clock); return its report. With the
+    run's ``sim.runtime.ros2`` it is a ROS 2 node (``namespace``: its ROS namespace)."""
+    graph = graph_for(desc, session, namespace, run_token)
+    node, given = build_role_node(role, desc, session, namespace, initial_state, graph)
     host = NodeHost(
-        session, [node], namespace=namespace, lockstep=lockstep,
-        n_thrusters=desc.model.n_thrusters, given=given, stamp_offset_ns=stamp_offset_ns,
+        session, [node], namespace="" if graph is not None else namespace,
+        lockstep=lockstep, n_thrusters=desc.model.n_thrusters, given=given,
+        stamp_offset_ns=stamp_offset_ns, ros2=graph,
     )
     host.warm_up()
     try:
@@ -243,6 +365,8 @@ def serve_role(
         return host.report()
     finally:
         host.close()
+        if graph is not None:
+            graph.close()
 
 
 # ----------------------------------------------------------------------------- simulator
@@ -321,7 +445,10 @@ def run_simulator_lockstep(
     """
     rt = desc.cfg.sim.runtime
     floor = load_floor(desc.cfg.floor)
-    traj_msg, plan_time = fetch_trajectory(session, namespace, rt.startup_timeout)
+    graph = graph_for(desc, session, run_token=run_dir.name)
+    ros_node = graph.node("simulator") if graph is not None else None
+    traj_msg, plan_time = fetch_trajectory(session, namespace, rt.startup_timeout, graph,
+                                           "simulator")
     traj = _start_state(None, traj_msg)
     local = build_nodes(desc, trajectory=traj, floor=floor, only=simulator_node_names(desc))
     plant, mocap, recorder = local["plant"], local["mocap"], local["recorder"]
@@ -340,7 +467,7 @@ def run_simulator_lockstep(
         for port in d["outputs"].values():
             readers[port["topic"]] = TopicReader(
                 session, port["topic"], MESSAGE_TYPES[port["type"]], namespace=namespace,
-                lockstep=True, n_thrusters=n,
+                lockstep=True, n_thrusters=n, ros2=ros_node,
             )
     remote = {
         name: RemoteNode(session, d, readers, book, namespace=namespace,
@@ -348,9 +475,10 @@ def run_simulator_lockstep(
         for name, d in descriptions.items()
     }
     writers = {
-        p.topic: TopicWriter(session, p.topic, p.type, namespace=namespace)
+        p.topic: TopicWriter(session, p.topic, p.type, namespace=namespace, ros2=ros_node)
         for node in local.values() for p in node.outputs.values()
     }
+    clock_pub = _ClockPublisher(session, ros_node) if ros_node is not None else None
     warm_up(list(local.values()))
     ex = Executor()
     for name in node_names(desc):
@@ -399,6 +527,8 @@ def run_simulator_lockstep(
                 clock.deadline = wall0 + (ex.t_ns + base) / NS_PER_S
             t_tick = time.monotonic()
             clock.remote_s = 0.0
+            if clock_pub is not None:  # use_sim_time nodes: the time of the tick now run
+                clock_pub.publish(ex.t_ns)
             ex.step()
             send(ex.t_ns - base)
             now = time.monotonic()
@@ -448,7 +578,28 @@ def run_simulator_lockstep(
     }
     write_result(run_dir, arrays, info)
     _status(session, namespace, state="done", failure=failure)
+    if graph is not None:
+        graph.close()
     return status
+
+
+class _ClockPublisher:
+    """``/clock`` (``rosgraph_msgs/Clock``) of a lock-step run, for ``use_sim_time`` nodes:
+    the time of each tick as it starts."""
+
+    TYPE = "rosgraph_msgs/Clock"
+
+    def __init__(self, session: Any, node: Any) -> None:
+        self.entity = node.publisher(CLOCK_TOPIC, self.TYPE)
+        self.pub = session.declare_publisher(
+            self.entity.key, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+        self.seq = 0
+
+    def publish(self, t_ns: int) -> None:
+        sec, nsec = divmod(int(t_ns), NS_PER_S)
+        self.seq += 1
+        self.pub.put(encode_fields(self.TYPE, {"clock": {"sec": sec, "nanosec": nsec}}),
+                     attachment=pack_attachment(self.seq, self.entity.gid))
 
 
 WALLCLOCK_MAX_SAMPLES = 10**9
@@ -487,9 +638,11 @@ def run_simulator_wallclock(
     each topic. ``argv``: the command line the log records (default ``sys.argv``)."""
     traj_msg: PlannedTrajectory | None = None
     plan_time = 0.0
+    graph = graph_for(desc, session, namespace)
     if initial_state is None:
         traj_msg, plan_time = fetch_trajectory(session, namespace,
-                                               desc.cfg.sim.runtime.startup_timeout)
+                                               desc.cfg.sim.runtime.startup_timeout, graph,
+                                               "simulator")
         traj = _start_state(None, traj_msg)
     else:
         traj = _start_state(initial_state, None)
@@ -512,8 +665,9 @@ def run_simulator_wallclock(
     if recording:
         events = EventRecorder(event_topics(nodes), math.gcd(*(n.period_ns for n in nodes)))
         nodes.insert(len(nodes) - 1, events)
-    host = NodeHost(session, nodes, namespace=namespace, lockstep=False,
-                    n_thrusters=desc.model.n_thrusters, stamp_offset_ns=stamp_offset_ns)
+    host = NodeHost(session, nodes, namespace="" if graph is not None else namespace,
+                    lockstep=False, n_thrusters=desc.model.n_thrusters,
+                    stamp_offset_ns=stamp_offset_ns, ros2=graph, ros2_name="simulator")
     host.warm_up()
     log = logger = None
     view = _TopicView()
@@ -552,6 +706,8 @@ def run_simulator_wallclock(
         raise
     finally:
         host.close()
+        if graph is not None:
+            graph.close()
     if record_dir is not None and log is not None and logger is not None:
         # what ran is written whatever comes next: a second signal must not cut that short
         signal.signal(signal.SIGTERM, signal.SIG_IGN)

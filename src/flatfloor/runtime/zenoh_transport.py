@@ -38,9 +38,17 @@ import zenoh
 
 from flatfloor.errors import FlatfloorError
 from flatfloor.messages.registry import MESSAGES
-from flatfloor.messages.ros import decode, encode, encoder_for
-from flatfloor.messages.types import Message, NodeEvents
+from flatfloor.messages.ros import decode, encode, encoder_for, twist_of
+from flatfloor.messages.types import Message, MocapPose, NodeEvents
 from flatfloor.runtime.node import Node, Port
+from flatfloor.runtime.ros2 import (
+    Ros2Graph,
+    Ros2Node,
+    pack_attachment,
+    unpack_attachment,
+    views_of,
+    wire_parts,
+)
 
 LOOPBACK = "127.0.0.1"
 ATTACHMENT_MAGIC = b"ffq1"
@@ -280,6 +288,9 @@ class TopicReader:
         taken and numbered on arrival.
     n_thrusters : the platform's, to check array shapes (None: not checked)
     stamp_offset_ns : subtracted from each message's stamp (a wall-clock epoch → node time)
+    ros2 : a subscription of this ROS 2 node (:mod:`flatfloor.runtime.ros2`: rmw_zenoh's
+        keys and attachments; the motion capture as a pose and a twist); in lock-step only
+        the run's publisher (its GID) is taken
     """
 
     def __init__(
@@ -293,6 +304,7 @@ class TopicReader:
         n_thrusters: int | None = None,
         stamp_offset_ns: int = 0,
         capacity: int = 256,
+        ros2: Ros2Node | None = None,
     ) -> None:
         self.topic = topic
         self.key = topic_key(topic, namespace)
@@ -302,11 +314,27 @@ class TopicReader:
         self.offset = stamp_offset_ns
         self.latest: Message | None = None
         self.latest_payload: bytes | None = None
-        """The CDR bytes of :attr:`latest`."""
+        """The CDR bytes of :attr:`latest` (its flatfloor type)."""
         self.seq = 0
         """Highest sequence number seen (valid or rejected)."""
         self.stats = TopicStats()
-        self._sub = session.declare_subscriber(self.key, zenoh.handlers.RingChannel(capacity))
+        self.ros2 = ros2
+        self._twists: dict[int, tuple[Any, float]] = {}  # a ROS 2 motion capture's velocity
+        self._twist_sub: Any = None
+        if ros2 is None:
+            self._sub = session.declare_subscriber(self.key, zenoh.handlers.RingChannel(capacity))
+            return
+        # a ROS 2 subscription of each part (the motion capture: twist, then pose)
+        parts = wire_parts(topic, msg_type)
+        subs = []
+        for part in parts:
+            entity = ros2.subscription(part.topic, part.ros_type)
+            subs.append(session.declare_subscriber(entity.key,
+                                                   zenoh.handlers.RingChannel(capacity)))
+        self.key = entity.key
+        self._sub = subs[-1]
+        self._twist_sub = subs[0] if len(subs) > 1 else None
+        self._gid = ros2.expected_gid(topic) if lockstep else None
 
     def _reject(self, why: str) -> None:
         self.stats.rejected += 1
@@ -315,6 +343,7 @@ class TopicReader:
     def poll(self) -> int:
         """Take in every sample that arrived; return how many."""
         n = 0
+        self._poll_twists()
         while True:
             sample = self._sub.try_recv()
             if sample is None:
@@ -323,8 +352,29 @@ class TopicReader:
             self.stats.received += 1
             self._take(sample)
 
+    def _poll_twists(self) -> None:
+        """A ROS 2 motion capture's twists, by stamp (the last 64)."""
+        if self._twist_sub is None:
+            return
+        for sample in iter(self._twist_sub.try_recv, None):
+            try:
+                stamp, v, w = twist_of(bytes(sample.payload.to_bytes()))
+            except Exception:  # a bad twist: the pose is taken without velocity
+                continue
+            self._twists[stamp] = (v, w)
+            if len(self._twists) > 64:
+                del self._twists[next(iter(self._twists))]
+
+    def _ros2_seq(self, sample: Any) -> int | None:
+        """The sequence number of a ROS 2 sample in a lock-step run (None: not the run's)."""
+        att = sample.attachment
+        got = unpack_attachment(bytes(att.to_bytes())) if att is not None else None
+        if got is None or (self._gid is not None and got[2] != self._gid):
+            return None
+        return got[0]
+
     def _take(self, sample: Any) -> None:
-        seq = _attachment_seq(sample)
+        seq = self._ros2_seq(sample) if self.ros2 is not None else _attachment_seq(sample)
         if self.lockstep:
             if seq is None:
                 self._reject("a message from outside the run (no sequence number)")
@@ -334,7 +384,11 @@ class TopicReader:
             self.seq += 1
         payload = bytes(sample.payload.to_bytes())
         try:
-            msg = decode_message(self.type, payload)
+            if self.ros2 is not None and self.type is MocapPose:
+                msg = self._mocap(payload)
+                payload = encode(msg)
+            else:
+                msg = decode_message(self.type, payload)
         except Exception as e:  # any bad bytes: counted, never fatal
             self._reject(f"cannot decode: {e}")
             return
@@ -346,6 +400,19 @@ class TopicReader:
             msg = replace(msg, stamp_ns=msg.stamp_ns - self.offset)  # type: ignore[type-var]
         self.latest = msg
         self.latest_payload = payload
+
+    def _mocap(self, payload: bytes) -> Message:
+        """A ROS 2 motion capture's pose with the twist of its stamp (published before it),
+        or alone (velocity NaN)."""
+        pose = decode("geometry_msgs/PoseStamped", payload)
+        assert isinstance(pose, MocapPose)
+        twist = self._twists.get(pose.stamp_ns)
+        if twist is None:
+            self._poll_twists()
+            twist = self._twists.get(pose.stamp_ns)
+        if twist is None:
+            return pose
+        return replace(pose, velocity=twist[0], angular_velocity=twist[1])
 
     def wait_for(self, seq: int, timeout_s: float) -> bool:
         """Poll until the message numbered ``seq`` (or a later one) has arrived; False after
@@ -363,6 +430,8 @@ class TopicReader:
 
     def close(self) -> None:
         self._sub.undeclare()
+        if self._twist_sub is not None:
+            self._twist_sub.undeclare()
 
 
 class TopicWriter:
@@ -371,6 +440,8 @@ class TopicWriter:
     Parameters
     ----------
     stamp_offset_ns : added to each message's stamp (node time → a wall-clock epoch)
+    ros2 : a publisher of this ROS 2 node (:mod:`flatfloor.runtime.ros2`), with the
+        standard views of the message beside it
     """
 
     def __init__(
@@ -381,6 +452,7 @@ class TopicWriter:
         *,
         namespace: str = "",
         stamp_offset_ns: int = 0,
+        ros2: Ros2Node | None = None,
     ) -> None:
         self.topic = topic
         self.key = topic_key(topic, namespace)
@@ -388,11 +460,24 @@ class TopicWriter:
         self.offset = stamp_offset_ns
         self.seq = 0
         self.last_payload: bytes | None = None
-        """The CDR bytes last published."""
+        """The CDR bytes last published (the message's flatfloor type)."""
         self._encode = encoder_for(msg_type)
-        self._pub = session.declare_publisher(
-            self.key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
-        )
+        self.ros2 = ros2
+        # ROS 2: (encode, or None for the message's own bytes; the publisher; its GID)
+        self._parts: list[tuple[Callable[[Any], bytes] | None, Any, bytes]] = []
+        if ros2 is None:
+            self._pub = session.declare_publisher(
+                self.key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            )
+            return
+        own = encoder_for(msg_type)
+        for part in [*wire_parts(topic, msg_type), *views_of(topic, msg_type)]:
+            entity = ros2.publisher(part.topic, part.ros_type)
+            pub = session.declare_publisher(
+                entity.key, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+            self._parts.append((None if part.encode is own else part.encode, pub, entity.gid))
+            if part.topic == topic and part.encode is own:
+                self.key = entity.key
 
     def publish(self, msg: Message) -> int:
         """Publish ``msg``; return its sequence number."""
@@ -400,11 +485,21 @@ class TopicWriter:
             msg = replace(msg, stamp_ns=msg.stamp_ns + self.offset)  # type: ignore[type-var]
         self.seq += 1
         self.last_payload = self._encode(msg)
-        self._pub.put(self.last_payload, attachment=_ATTACHMENT.pack(ATTACHMENT_MAGIC, self.seq))
+        if self.ros2 is None:
+            self._pub.put(self.last_payload,
+                          attachment=_ATTACHMENT.pack(ATTACHMENT_MAGIC, self.seq))
+            return self.seq
+        now = time.time_ns()
+        for enc, pub, gid in self._parts:
+            data = self.last_payload if enc is None else enc(msg)
+            pub.put(data, attachment=pack_attachment(self.seq, gid, now))
         return self.seq
 
     def close(self) -> None:
-        self._pub.undeclare()
+        if self.ros2 is None:
+            self._pub.undeclare()
+        for _, pub, _ in self._parts:
+            pub.undeclare()
 
 
 # ----------------------------------------------------------------------------- tick records
@@ -514,7 +609,7 @@ class NodeHost:
     ----------
     session : the Zenoh session
     nodes : the node (lock-step: exactly one), in step order
-    namespace : key prefix
+    namespace : key prefix (not with ``ros2``: the graph's options hold the ROS namespace)
     lockstep : the node steps when the run's simulator says so (:meth:`serve_lockstep`);
         otherwise it runs on the wall clock (:meth:`serve_wallclock`)
     n_thrusters : the platform's (message shapes are checked against it)
@@ -522,6 +617,9 @@ class NodeHost:
         controller's trajectory, asked of the planner)
     stamp_offset_ns : wall clock only: the epoch of node time 0 [ns] (stamps on the wire are
         node time plus this)
+    ros2 : each node a ROS 2 node of this graph, its ports ROS 2 topics
+        (:mod:`flatfloor.runtime.ros2`); None: flatfloor's own keys
+    ros2_name : the one ROS 2 node all the nodes are (None: each its own, by its name)
     """
 
     def __init__(
@@ -534,6 +632,8 @@ class NodeHost:
         n_thrusters: int | None = None,
         given: Mapping[str, Message] | None = None,
         stamp_offset_ns: int = 0,
+        ros2: Ros2Graph | None = None,
+        ros2_name: str | None = None,
     ) -> None:
         if lockstep and len(nodes) != 1:
             raise ValueError("a lock-step host runs exactly one node")
@@ -549,6 +649,7 @@ class NodeHost:
         offset = 0 if lockstep else stamp_offset_ns
         self.offset = offset
         for node in nodes:
+            ros_node = ros2.node(ros2_name or node.name) if ros2 is not None else None
             for port_name, port in node.inputs.items():
                 if port_name in self.given or port.topic in published:
                     continue
@@ -556,10 +657,12 @@ class NodeHost:
                     self.readers[port.topic] = TopicReader(
                         session, port.topic, port.type, namespace=namespace,
                         lockstep=lockstep, n_thrusters=n_thrusters, stamp_offset_ns=offset,
+                        ros2=ros_node,
                     )
             for port in node.outputs.values():
                 self.writers[port.topic] = TopicWriter(
-                    session, port.topic, port.type, namespace=namespace, stamp_offset_ns=offset
+                    session, port.topic, port.type, namespace=namespace,
+                    stamp_offset_ns=offset, ros2=ros_node,
                 )
         self.deadlines = {n.name: Deadlines() for n in nodes}
         self._queryables: list[Any] = []
