@@ -76,6 +76,7 @@ nav:
       - Simulation against a recording: tutorials/recording.md
   - Design: design.md
   - Architecture: architecture.md
+  - ROS 2: ros2.md
   - Benchmarks: results.md
   - API reference:
       - Python API: api/api.md

@@ -276,7 +276,7 @@ def _serve(args: argparse.Namespace, setup: Any, initial: list[float] | None,
             try:
                 report = pn.serve_planner(setup, session, ns,
                                           duration_s=None if args.lockstep else args.duration,
-                                          graph=pn.graph_for(setup, session, ns))
+                                          graph=pn.graph_for(setup, session, ns, run_token))
             except (pn.Stop, KeyboardInterrupt):  # stopped while planning
                 pass
         elif args.role == "simulator":

@@ -730,9 +730,10 @@ class MeasurementSync:
     of the two topics belong to different instants. Call :meth:`pair` once per tick with the
     latest message of each topic (None if none yet); it returns the 7-vector ``y`` and its time
     ``y_time`` [s] for :meth:`KalmanFilter.step`, or ``(None, None)`` when there is no new
-    pose or no encoder reading yet. The encoder speed at the pose's stamp is the reading with
-    that stamp, else linearly interpolated between the readings around it (the nearest one
-    outside their span). A pose without velocities (``geometry_msgs/PoseStamped``) gives NaN
+    pose. The encoder speed at the pose's stamp is the reading with that stamp, else
+    linearly interpolated between the readings around it (the nearest one outside their
+    span); with no encoder reading yet it is NaN (a platform without an encoder: the pose is
+    fused alone). A pose without velocities (``geometry_msgs/PoseStamped``) gives NaN
     ``ẋ, ẏ, θ̇`` in y, which :meth:`KalmanFilter.step` does not fuse (it fuses the rest).
 
     Parameters
@@ -765,10 +766,12 @@ class MeasurementSync:
                 n_drop += 1
             if n_drop:
                 del self._stamps[:n_drop], self._speeds[:n_drop]
-        if pose is None or pose.stamp_ns == self._last_pose_ns or not self._stamps:
+        if pose is None or pose.stamp_ns == self._last_pose_ns:
             return None, None
         self._last_pose_ns = pose.stamp_ns
-        speed = float(np.interp(pose.stamp_ns, self._stamps, self._speeds))
+        # no encoder (yet): the pose alone, its wheel speed unknown (fused as measured)
+        speed = (float(np.interp(pose.stamp_ns, self._stamps, self._speeds)) if self._stamps
+                 else math.nan)
         y = np.empty(NX)
         y[:6] = pose.as_vector()
         y[6] = speed

@@ -75,6 +75,7 @@ from flatfloor.runtime.ros2 import (
     unpack_attachment,
 )
 from flatfloor.runtime.zenoh_transport import (
+    CONTROL_PREFIX,
     MESSAGE_TYPES,
     Deadlines,
     NodeHost,
@@ -156,6 +157,13 @@ def graph_for(desc: RunDescription, session: Any, namespace: str = "",
     return Ros2Graph(session, opts)
 
 
+def _run_service(graph: Ros2Graph) -> str:
+    """The key a lock-step ``--ros2`` run's nodes get the plan of their own planner on
+    (``_flatfloor/<run>/planner/get_trajectory``): a ROS 2 graph may hold other planners on
+    ``/planner/plan_trajectory``, and only the run's plan may enter the run."""
+    return topic_key(f"{CONTROL_PREFIX}/{graph.options.run_token}{PLANNER_SERVICE}")
+
+
 def _fetch_ros2(graph: Ros2Graph, client_node: str, timeout_s: float
                 ) -> tuple[PlannedTrajectory, float]:
     """The plan, from the ROS 2 service (a get with target ALL_COMPLETE, retrying while the
@@ -188,9 +196,9 @@ def fetch_trajectory(
     """Ask the planner for the trajectory (retrying while it plans); return it and the
     planning time [s]. With ``graph``, over the ROS 2 service, as the ROS 2 node
     ``client_node``."""
-    if graph is not None:
+    if graph is not None and not graph.options.run_token:
         return _fetch_ros2(graph, client_node, timeout_s)
-    key = topic_key(PLANNER_SERVICE, namespace)
+    key = topic_key(PLANNER_SERVICE, namespace) if graph is None else _run_service(graph)
     deadline = time.monotonic() + timeout_s
     while True:
         for reply in session.get(key, timeout=min(5.0, timeout_s)):
@@ -256,15 +264,18 @@ def serve_planner(desc: RunDescription, session: Any, namespace: str,
     queryable), and ``/planner/trajectory`` (with ``/planner/path``) is published once."""
     traj, plan_time = plan_mission(desc)
     msg = trajectory_message(0, traj)
+    payload = encode_message(msg)
+    meta = pack_json({"plan_time_s": plan_time})
+    service = ros2_service = None
     if graph is not None:
         node = graph.node("planner")
         entity = node.service(ROS2_PLANNER_SERVICE, PLAN_SERVICE_TYPE)
-        service = session.declare_queryable(entity.key, complete=True)
+        ros2_service = session.declare_queryable(entity.key, complete=True)
         own = encode_plan_response(msg, plan_time)
         writer = TopicWriter(session, PLANNER_TRAJECTORY, PlannedTrajectory, ros2=node)
+        if graph.options.run_token:  # the run's own nodes ask here (see _run_service)
+            service = session.declare_queryable(_run_service(graph))
     else:
-        payload = encode_message(msg)
-        meta = pack_json({"plan_time_s": plan_time})
         service = session.declare_queryable(topic_key(PLANNER_SERVICE, namespace))
         writer = TopicWriter(session, PLANNER_TRAJECTORY, PlannedTrajectory,
                              namespace=namespace)
@@ -273,20 +284,22 @@ def serve_planner(desc: RunDescription, session: Any, namespace: str,
     end = None if duration_s is None else time.monotonic() + duration_s
     try:
         while end is None or time.monotonic() < end:
-            query = service.try_recv()
-            if query is None:
-                time.sleep(PLANNER_POLL_S)
-                continue
-            if graph is not None:
+            query = service.try_recv() if service is not None else None
+            if query is not None:
+                query.reply(query.key_expr, payload, attachment=meta)
+            elif ros2_service is not None and (query := ros2_service.try_recv()) is not None:
                 _answer_ros2(desc, query, own)
             else:
-                query.reply(query.key_expr, payload, attachment=meta)
+                time.sleep(PLANNER_POLL_S)
+                continue
             query.drop()
             served += 1
     except (Stop, KeyboardInterrupt):
         pass
     finally:
-        service.undeclare()
+        for q in (service, ros2_service):
+            if q is not None:
+                q.undeclare()
         writer.close()
         if graph is not None:
             graph.close()

@@ -73,6 +73,8 @@ DISTROS = ("humble", "jazzy", "kilted", "rolling")
 ZENOH_OF_DISTRO = {"humble": "1.6.2", "jazzy": "1.6.2", "kilted": "1.6.2", "rolling": "1.10"}
 """The Zenoh release each distribution's rmw_zenoh is built on (the ``eclipse-zenoh`` to
 install beside it: the extras ``flatfloor[ros2-humble]`` …)."""
+GLOBAL_NAMES = frozenset({"/clock"})
+"""Names a node's namespace does not go in front of (the one clock of the graph)."""
 DEFAULT_DEPTH = 10
 """The history depth of rmw's default QoS profile."""
 GID_SIZE = 16
@@ -322,10 +324,17 @@ class Ros2Node:
         self._tokens = [graph.session.liveliness().declare_token(self.token_key)]
         self.entities: list[Entity] = []
 
+    def qualify(self, name: str) -> str:
+        """The fully qualified name of one of flatfloor's topics or services: the node's
+        namespace, then the name (flatfloor's names, ``/cmd/thrusters``, are relative to
+        it), except :data:`GLOBAL_NAMES`."""
+        return name if name in GLOBAL_NAMES else fully_qualified(name.lstrip("/"),
+                                                                 self.namespace)
+
     def _entity(self, kind: str, name: str, type_dds: str, hash_: str, qos: str,
                 gid_seed: str | None = None) -> Entity:
         opts = self.graph.options
-        fq = fully_qualified(name, self.namespace)
+        fq = self.qualify(name)
         token_key = entity_token(opts.domain_id, self.graph.session_id, self.node_id,
                                  self.graph.next_id(), kind, self.namespace, self.name, fq,
                                  type_dds, hash_, qos)
@@ -348,7 +357,7 @@ class Ros2Node:
         return self._entity("MP", topic, dds_type_name(ros_type_),
                             self.graph.options.hash_of(ros_type_),
                             qos_keyexpr(depth=depth, transient_local=transient_local),
-                            self.run_gid_seed("MP", fully_qualified(topic, self.namespace)))
+                            self.run_gid_seed("MP", self.qualify(topic)))
 
     def subscription(self, topic: str, ros_type_: str, *, depth: int = DEFAULT_DEPTH) -> Entity:
         """Declare a subscription (``MS``) of ``ros_type_`` on ``topic``."""
@@ -369,7 +378,7 @@ class Ros2Node:
 
     def expected_gid(self, topic: str) -> bytes | None:
         """In a lock-step run, the GID the run's publisher on ``topic`` has."""
-        seed = self.run_gid_seed("MP", fully_qualified(topic, self.namespace))
+        seed = self.run_gid_seed("MP", self.qualify(topic))
         return None if seed is None else hashlib.sha256(seed.encode()).digest()[:GID_SIZE]
 
     def close(self) -> None:

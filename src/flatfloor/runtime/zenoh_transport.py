@@ -335,6 +335,7 @@ class TopicReader:
         self._sub = subs[-1]
         self._twist_sub = subs[0] if len(subs) > 1 else None
         self._gid = ros2.expected_gid(topic) if lockstep else None
+        self._twist_gid = ros2.expected_gid(parts[0].topic) if lockstep else None
 
     def _reject(self, why: str) -> None:
         self.stats.rejected += 1
@@ -357,6 +358,11 @@ class TopicReader:
         if self._twist_sub is None:
             return
         for sample in iter(self._twist_sub.try_recv, None):
+            if self._twist_gid is not None:  # lock-step: the run's motion capture only
+                att = sample.attachment
+                got = unpack_attachment(bytes(att.to_bytes())) if att is not None else None
+                if got is None or got[2] != self._twist_gid:
+                    continue
             try:
                 stamp, v, w = twist_of(bytes(sample.payload.to_bytes()))
             except Exception:  # a bad twist: the pose is taken without velocity
