@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     from flatfloor.commands.report import add_report_parser
 
     add_report_parser(sub)
+    from flatfloor.commands.identify import add_identify_parser
+
+    add_identify_parser(sub)
     from flatfloor.commands.figures import add_figures_parser
 
     add_figures_parser(sub)
@@ -137,6 +140,10 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             from flatfloor.commands.plan import run_plan
 
             return run_plan(args)
+        if args.command == "identify":
+            from flatfloor.commands.identify import run_identify
+
+            return run_identify(args)
         if args.command == "report":
             from flatfloor.commands.report import run_report
 

@@ -124,6 +124,11 @@ class PlatformConfig(Section):
     wheel_torque_limit: Positive = 1.44
     wheel_speed_limit: Positive = Field(62.83185307179586, description="[rad/s] (600 rpm)")
     pad_radius: Positive = Field(0.25, description="radius of the three air-bearing pads' circle")
+    com_offset: Vec2 = Field(
+        (0.0, 0.0), description="centre of mass from the geometric centre (the tracked "
+        "point), body frame [m]: the thrusters' torques are about it (the controller's lever "
+        "arms; on the plant also the pads' shares of the weight)"
+    )
 
     def thruster_specs(self) -> list[tuple[tuple[float, float], tuple[float, float], float]]:
         """(position [m], unit direction, force [N]) of each thruster, body frame."""
@@ -163,7 +168,7 @@ class PlatformConfig(Section):
         offset = getattr(self, "thruster_position_error", None)
         if offset is not None:
             pos = pos + np.asarray(offset, dtype=float).reshape(-1, 2)
-        com = getattr(self, "com_offset", (0.0, 0.0))
+        com = self.com_offset
         return Platform(
             mass=self.mass, inertia=self.inertia, wheel_inertia=self.wheel_inertia,
             radius=self.radius, positions=pos, directions=dirs, forces=forces,
@@ -268,10 +273,6 @@ class PlantConfig(PlatformConfig):
     wheel_friction_coulomb: NonNegative = Field(0.0, description="[N m]")
     fault_schedule: list[ThrusterFault] = Field(
         default_factory=list, description="thruster faults during the run"
-    )
-    com_offset: Vec2 = Field(
-        (0.0, 0.0), description="centre of mass from the geometric centre, body frame [m]: "
-        "it moves the thrusters' lever arms and the pads' shares of the weight"
     )
     wheel_motor_time_constant: NonNegative = Field(
         0.0, description="the wheel motor's torque follows its (limited) command as a "

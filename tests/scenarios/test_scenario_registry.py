@@ -31,7 +31,7 @@ def test_every_module_is_one_scenario_named_after_it() -> None:
         assert sc.name == name and sc.summary
         assert isinstance(sc, TrackingScenario | FreeScenario)
     assert set(registry.tracking_names()) == {"circle", "line", "semicircle", "mission",
-                                              "track"}
+                                              "track", "sysid"}
 
 
 def test_unknown_scenario_names_the_choices() -> None:

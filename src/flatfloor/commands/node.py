@@ -71,11 +71,13 @@ def ros2_overrides(args: argparse.Namespace) -> list[str]:
         if given:
             raise ConfigError(f"{given[0]}: only with --ros2")
         return []
+    from flatfloor.runtime.ros2 import check_domain_id, default_domain_id
+
     out = ["sim.runtime.ros2.enabled=true"]
     if args.domain_id is not None:
-        from flatfloor.runtime.ros2 import check_domain_id
-
         out.append(f"sim.runtime.ros2.domain_id={check_domain_id(args.domain_id)}")
+    else:
+        default_domain_id()  # a bad $ROS_DOMAIN_ID: said now, before any node starts
     if args.router is not None:
         out.append(f"sim.runtime.ros2.router={check_endpoint(args.router, '--router')}")
     if args.ros_distro is not None:

@@ -173,14 +173,17 @@ class ObserverNode(EventSource, Node):
         return {"estimate": self._estimate(t_ns)}
 
     def warm_up(self, inputs: Mapping[str, Message | None]) -> None:
-        """Run a copy of the observer through one prediction and one measurement update, so
-        that what it compiles or loads on first use is ready before a real-time run's clock
-        starts (this node is untouched; ``inputs`` is not used)."""
+        """Run a copy of the observer through one prediction and a full and a pose-only
+        measurement update, so that what it compiles or loads on first use is ready before a
+        real-time run's clock starts (this node is untouched; ``inputs`` is not used)."""
         twin = copy.deepcopy(self.observer)
         twin.reset(self.x0, None, 0.0)
         h = self.period_ns / NS_PER_S
         twin.step(h, None, None, np.zeros(self.platform.nu))
         twin.step(2 * h, self.x0.copy(), h, np.zeros(self.platform.nu))
+        pose_only = self.x0.copy()  # a motion capture without velocity (the partial update)
+        pose_only[3:] = np.nan
+        twin.step(3 * h, pose_only, 3 * h, np.zeros(self.platform.nu))
 
     def _estimate(self, t_ns: int) -> StateEstimate:
         obs = self.observer
@@ -400,6 +403,16 @@ class ModulatorNode(Node):
         if callable(attach):  # a modulator that allocates itself is given the geometry
             attach(platform)
         self._modulate = getattr(modulator, "modulate", None)
+
+    def warm_up(self, inputs: Mapping[str, Message | None]) -> None:
+        """Step a copy of the node with a request for every thruster and the wheel, so that
+        what the modulator compiles or loads on first use (the wrench Σ∆'s kernel) is ready
+        before a real-time run's clock starts (this node is untouched)."""
+        twin = copy.deepcopy(self)
+        twin.reset(0)
+        u = np.concatenate([[0.1 * self.platform.wheel_torque_limit],
+                            0.5 * np.asarray(self.platform.forces, dtype=float)])
+        twin.step(self.period_ns, {"request": ControlRequest(self.period_ns, u)})
 
     def reset(self, t_ns: int) -> dict[str, Message]:
         self.modulator.reset()

@@ -61,7 +61,7 @@ from flatfloor.messages.ros import (
 )
 from flatfloor.messages.topics import PLANNER_TRAJECTORY
 from flatfloor.messages.types import Message, PlannedTrajectory
-from flatfloor.running.description import RunDescription
+from flatfloor.running.description import RunDescription, describe
 from flatfloor.running.nodes import build_nodes, node_names, simulator_node_names
 from flatfloor.running.outcome import run_events, run_outcome, run_stream
 from flatfloor.running.planning import plan_mission
@@ -95,6 +95,7 @@ from flatfloor.runtime.zenoh_transport import (
     unpack_json,
     warm_up,
 )
+from flatfloor.scenarios import registry
 from flatfloor.sim.floor import load_floor
 from flatfloor.sim.plant import Plant
 from flatfloor.sim.sensors import MotionCapture
@@ -221,9 +222,6 @@ PLANNER_POLL_S = 0.01
 def plan_scenario(desc: RunDescription, scenario: str) -> tuple[PlannedTrajectory, float]:
     """The plan of another tracking scenario with the run's platform, floor and weights (a
     ``PlanTrajectory`` request naming it); a :class:`ConfigError` names a bad one."""
-    from flatfloor.running.description import describe
-    from flatfloor.scenarios import registry
-
     if scenario not in registry.names():
         raise ConfigError(f"scenario {scenario!r}: not one of {', '.join(registry.names())}")
     other = describe(scenario, desc.cfg, check_roles=False)

@@ -1,0 +1,128 @@
+"""The floor's height map as identification learns it: a uniform cubic B-spline surface.
+
+``h(x, y) = Σ η_ij B_i(x) B_j(y)`` over the area the platform traversed (plus a margin),
+knots every :attr:`FloorBasis.spacing`; its slope ``∇h`` pushes the platform with ``−m g ∇h``
+(at the centre: the mean over the three pads of a smooth map); its torque is not
+modelled. The absolute height and the
+heights far from the track are not seen by a log: a weak smoothness prior (second
+differences) holds them, and :meth:`FloorBasis.confidence` marks where the data, not the
+prior, sets the slope.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def _cubic(u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The four uniform cubic B-spline weights and their derivatives (per unit of u) at the
+    local coordinate u ∈ [0, 1), shape (4, k) each."""
+    v = 1.0 - u
+    b = np.stack([v**3, 3 * u**3 - 6 * u**2 + 4, -3 * u**3 + 3 * u**2 + 3 * u + 1, u**3]) / 6
+    d = np.stack([-(v**2), 3 * u**2 - 4 * u, -3 * u**2 + 2 * u + 1, u**2]) / 2
+    return b, d
+
+
+@dataclass
+class FloorBasis:
+    """A cubic B-spline height map over a rectangle.
+
+    x0, y0 : the rectangle's lower corner [m]; cells_x, cells_y : its cells; spacing : the
+    cell (knot) size [m]; prior_weight : the smoothness prior's weight (in whitened units)
+    """
+
+    x0: float
+    y0: float
+    cells_x: int
+    cells_y: int
+    spacing: float
+    prior_weight: float = 1.0
+
+    @classmethod
+    def around(cls, xs: NDArray[np.float64], ys: NDArray[np.float64], spacing: float = 1.0,
+               margin: float = 0.5) -> FloorBasis:
+        """The basis over the bounding box of the traversed points, with a margin."""
+        x0, x1 = float(np.min(xs)) - margin, float(np.max(xs)) + margin
+        y0, y1 = float(np.min(ys)) - margin, float(np.max(ys)) + margin
+        return cls(x0, y0, max(1, math.ceil((x1 - x0) / spacing)),
+                   max(1, math.ceil((y1 - y0) / spacing)), spacing)
+
+    @property
+    def nx(self) -> int:
+        return self.cells_x + 3
+
+    @property
+    def ny(self) -> int:
+        return self.cells_y + 3
+
+    @property
+    def size(self) -> int:
+        """Number of coefficients."""
+        return self.nx * self.ny
+
+    def _local(self, v: NDArray[np.float64], v0: float, cells: int
+               ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        s = (np.asarray(v, dtype=float) - v0) / self.spacing
+        i = np.clip(np.floor(s).astype(np.int64), 0, cells - 1)
+        return i, np.clip(s - i, 0.0, 1.0)
+
+    def design(self, x: NDArray[np.float64], y: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(h, ∂h/∂x, ∂h/∂y) basis matrices at the points, each (k, size)."""
+        ix, ux = self._local(x, self.x0, self.cells_x)
+        iy, uy = self._local(y, self.y0, self.cells_y)
+        bx, dx = _cubic(ux)
+        by, dy = _cubic(uy)
+        k = len(ix)
+        h = np.zeros((k, self.size))
+        gx = np.zeros((k, self.size))
+        gy = np.zeros((k, self.size))
+        rows = np.arange(k)
+        for a in range(4):
+            for b in range(4):
+                col = (ix + a) * self.ny + (iy + b)
+                np.add.at(h, (rows, col), bx[a] * by[b])
+                np.add.at(gx, (rows, col), dx[a] * by[b] / self.spacing)
+                np.add.at(gy, (rows, col), bx[a] * dy[b] / self.spacing)
+        return h, gx, gy
+
+    def slope_regressors(self, px: NDArray[np.float64], py: NDArray[np.float64]
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The floor's slope at the platform's centre, per coefficient: (∂/∂x, ∂/∂y), each
+        (k, size). On three pads the platform feels the mean of the pads' slopes, which for
+        a map smooth over the pads' circle is the centre's; modelled at the pads (or with
+        their torque), heights between and beside the pads' tracks are free to grow for a
+        little of the noise, and the map is lost."""
+        _, gx, gy = self.design(px, py)
+        return gx, gy
+
+    def smoothness(self) -> NDArray[np.float64]:
+        """Second differences of the coefficients along x and along y, (m, size)."""
+        rows = []
+        for i in range(self.nx):
+            for j in range(self.ny):
+                if 0 < i < self.nx - 1:
+                    r = np.zeros(self.size)
+                    r[[(i - 1) * self.ny + j, i * self.ny + j, (i + 1) * self.ny + j]] = (
+                        1, -2, 1)
+                    rows.append(r)
+                if 0 < j < self.ny - 1:
+                    r = np.zeros(self.size)
+                    r[[i * self.ny + j - 1, i * self.ny + j, i * self.ny + j + 1]] = (1, -2, 1)
+                    rows.append(r)
+        return np.array(rows)
+
+    def grid(self, step: float = 0.05) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Points covering the basis's rectangle every ``step`` [m]: (xs, ys) 1-D."""
+        xs = np.arange(self.x0, self.x0 + self.cells_x * self.spacing + 1e-9, step)
+        ys = np.arange(self.y0, self.y0 + self.cells_y * self.spacing + 1e-9, step)
+        return xs, ys
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"x0": self.x0, "y0": self.y0, "cells_x": self.cells_x, "cells_y": self.cells_y,
+                "spacing": self.spacing}

@@ -1,0 +1,164 @@
+"""System identification end to end: a sysid run of a plant whose errors are known, then
+``flatfloor identify`` on its log — the estimates against the truth, their σ, what a log does
+not excite, the outputs and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from flatfloor.cli import main
+from flatfloor.config import load_config
+from flatfloor.identification.data import load_recording
+from flatfloor.identification.estimate import Problem, Setup, fit, physical
+
+PLANT = {
+    "mass": 228.0, "inertia": 12.9, "com_offset": [0.015, -0.01],
+    "thruster_force_scale": [0.95, 1.04, 0.98, 1.06, 0.96, 1.02, 1.05, 0.97],
+    "thruster_angle_error_deg": [1.5, -1.0, 2.0, -2.0, 1.0, -1.5, 2.5, -1.0],
+    "valve_delay": [0.02, 0.012], "wheel_motor_time_constant": 0.04,
+    "wheel_friction_viscous": 0.0005, "wheel_friction_coulomb": 0.01,
+}
+# a precise motion capture and encoder: the noise floor the estimates must reach
+SENSORS = {"sigma_position": 0.0005, "sigma_angle_deg": 0.05, "sigma_wheel": 0.01,
+           "rate": 20.0}
+
+
+@pytest.fixture(scope="module")
+def sysid_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("sysid")
+    cfg = root / "plant.yaml"
+    cfg.write_text(yaml.safe_dump({"plant": PLANT, "sensors": SENSORS, "floor": {
+        "map": "flat"}, "controller": {"replan_horizon": 0}}))
+    proc = subprocess.run([sys.executable, "-m", "flatfloor.cli", "run", "sysid", "--config",
+                           str(cfg), "--set", "scenario.duration=120", "--quiet", "--out",
+                           str(root / "run")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return root / "run" / "log.mcap"
+
+
+def _truth() -> dict[str, float]:
+    cfg = load_config([], [])
+    out = {"mass": PLANT["mass"], "inertia": PLANT["inertia"],
+           "com_offset_x": PLANT["com_offset"][0], "com_offset_y": PLANT["com_offset"][1],
+           "valve_delay_open": 0.02, "valve_delay_close": 0.012,
+           "wheel_motor_time_constant": 0.04, "wheel_inertia": cfg.platform.wheel_inertia,
+           "wheel_friction_viscous": 0.0005, "wheel_friction_coulomb": 0.01}
+    for i, (_, d, f) in enumerate(cfg.platform.thruster_specs()):
+        out[f"thruster{i}_force"] = f * PLANT["thruster_force_scale"][i]
+        out[f"thruster{i}_angle"] = math.atan2(d[1], d[0]) + math.radians(
+            PLANT["thruster_angle_error_deg"][i])
+    return out
+
+
+# how close each must come on this log (its σ is checked separately)
+TOLERANCE = {"mass": 0.01, "inertia": 0.01, "com_offset": 1.5e-3, "force": 0.02,
+             "angle": math.radians(0.5), "delay": 3e-3, "lag": 2e-3, "wheel_inertia": 0.002}
+
+
+def test_a_known_plant_is_identified_to_the_noise_floor(sysid_log: Path, tmp_path: Path,
+                                                        capsys: Any) -> None:
+    out = tmp_path / "id"
+    assert main(["identify", str(sysid_log), "--no-floor", "--out", str(out)]) == 0
+    capsys.readouterr()
+    data = json.loads((out / "identification.json").read_text())
+    p = data["parameters"]
+    z = []
+    for key, truth in _truth().items():
+        e = p[key]
+        assert e["value"] is not None, f"{key} flagged: {e.get('note')}"
+        err = e["value"] - truth
+        if key.endswith("_angle"):
+            err = math.remainder(err, math.tau)
+            tol = TOLERANCE["angle"]
+        elif key.endswith("_force"):
+            tol = TOLERANCE["force"] * truth
+        elif key in ("mass", "inertia"):
+            tol = TOLERANCE[key] * truth
+        elif key.startswith("com_offset"):
+            tol = TOLERANCE["com_offset"]
+        elif key.startswith("valve_delay"):
+            tol = TOLERANCE["delay"]
+        elif key == "wheel_motor_time_constant":
+            tol = TOLERANCE["lag"]
+        elif key == "wheel_inertia":
+            tol = TOLERANCE["wheel_inertia"] * truth
+        else:
+            tol = 0.2 * truth  # the wheel's friction
+        assert abs(err) < tol, f"{key}: {e['value']} against {truth}"
+        z.append(abs(err) / e["sigma"])
+    # the σ are honest: the errors are of their size
+    assert np.mean(np.array(z) <= 3) >= 0.9, sorted(z)
+    # the residuals are the sensors' noise
+    assert data["residual_rms"]["x"] == pytest.approx(SENSORS["sigma_position"], rel=0.25)
+    assert data["residual_rms"]["theta"] == pytest.approx(
+        math.radians(SENSORS["sigma_angle_deg"]), rel=0.25)
+    assert data["residual_rms"]["wheel"] == pytest.approx(SENSORS["sigma_wheel"], rel=0.25)
+    # identified.yaml is a config the run takes: both sections, the identified values
+    cfg = load_config([str(out / "identified.yaml")], [])
+    assert cfg.platform.mass == pytest.approx(p["mass"]["value"])
+    assert cfg.platform.com_offset == pytest.approx(
+        (p["com_offset_x"]["value"], p["com_offset_y"]["value"]))
+    assert cfg.plant.valve_delay == pytest.approx(
+        (p["valve_delay_open"]["value"], p["valve_delay_close"]["value"]))
+    assert [t.force for t in cfg.platform.thrusters] == pytest.approx(
+        [p[f"thruster{i}_force"]["value"] for i in range(8)])
+    assert (out / "fits.png").stat().st_size > 10_000
+    assert data["floor"] is None and data["not_excited"] == []
+
+
+def test_what_a_log_does_not_excite_is_flagged_not_guessed(sysid_log: Path) -> None:
+    """Without the wheel encoder the wheel's inertia and friction are not seen; with one
+    thruster never commanded, that thruster's force and direction are not either."""
+    rec = load_recording(sysid_log)
+    no_wheel = dataclasses.replace(rec, enc_t=rec.enc_t[:0], enc_w=rec.enc_w[:0])
+    on = rec.cmd_on.copy()
+    on[:, 5] = False
+    no_wheel = dataclasses.replace(no_wheel, cmd_on=on)
+    est = physical(fit(Problem([no_wheel], Setup.from_config(rec.config), None)))
+    for key in ("wheel_inertia", "wheel_friction_viscous", "wheel_friction_coulomb",
+                "thruster5_force", "thruster5_angle"):
+        assert est[key].value is None and est[key].sigma is None, key
+        assert "not excited" in est[key].note
+    assert est["mass"].value is not None and est["inertia"].value is not None
+
+
+def test_floor_of_a_level_plant_is_learnt_level(sysid_log: Path, tmp_path: Path,
+                                                capsys: Any) -> None:
+    out = tmp_path / "floor"
+    assert main(["identify", str(sysid_log), "--out", str(out), "--quiet"]) == 0
+    data = json.loads((out / "identification.json").read_text())
+    fl = data["floor"]
+    assert fl is not None and (out / "floor_height.png").is_file()
+    assert (out / "floor_confidence.png").is_file()
+    # the flat floor: the learnt height stays within a fraction of a millimetre
+    assert fl["height_max_m"] - fl["height_min_m"] < 2e-3
+
+
+@pytest.mark.parametrize("make, fragment", [
+    (lambda d: d / "missing.mcap", "no such file"),
+    (lambda d: d, "a folder, not an MCAP log"),
+])
+def test_bad_logs_are_one_line_errors(tmp_path: Path, capsys: Any, make: Any,
+                                      fragment: str) -> None:
+    status = main(["identify", str(make(tmp_path)), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.strip().splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_log_without_commands_is_refused(tmp_path: Path, capsys: Any) -> None:
+    assert main(["run", "coast", "--set", "scenario.duration=2", "--quiet", "--out",
+                 str(tmp_path / "c")]) == 0
+    status = main(["identify", str(tmp_path / "c" / "log.mcap"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2 and "no valve commands" in err and "Traceback" not in err
