@@ -162,3 +162,38 @@ def test_a_log_without_commands_is_refused(tmp_path: Path, capsys: Any) -> None:
     status = main(["identify", str(tmp_path / "c" / "log.mcap"), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert status == 2 and "no valve commands" in err and "Traceback" not in err
+
+
+def test_a_platform_recording_with_only_the_four_topics(sysid_log: Path, tmp_path: Path,
+                                                        capsys: Any) -> None:
+    """A real platform's recording: /mocap/pose as a plain geometry_msgs/PoseStamped (no
+    velocity), the commands and the encoder, no truth and no configuration in the log (the
+    nominal platform given with --config): the same estimates as from the run's own log."""
+    from flatfloor.io.mcap_log import McapLog, read_log
+    from flatfloor.messages.ros import mocap_parts
+
+    log = read_log(sysid_log)
+    stripped = tmp_path / "platform.mcap"
+    out = McapLog(stripped)
+    for topic in ("/mocap/pose", "/cmd/thrusters", "/cmd/wheel", "/wheel/encoder"):
+        td = log.topics[topic]
+        for msg, t in zip(td.messages, td.log_times, strict=True):
+            if topic == "/mocap/pose":
+                out.write(topic, "geometry_msgs/PoseStamped", mocap_parts(msg)[0], int(t),
+                          msg.stamp_ns)
+            else:
+                out.write_message(topic, msg, int(t))
+    out.close()
+    assert "/truth/state" not in read_log(stripped).topics
+    assert read_log(stripped).config() is None
+    nominal = tmp_path / "nominal.yaml"
+    nominal.write_text("platform: {}\n")  # the built-in (ESA) platform, as the run's model
+    status = main(["identify", str(stripped), "--config", str(nominal), "--no-floor",
+                   "--out", str(tmp_path / "id"), "--quiet"])
+    assert status == 0, capsys.readouterr().err
+    got = json.loads((tmp_path / "id" / "identification.json").read_text())["parameters"]
+    assert main(["identify", str(sysid_log), "--no-floor", "--out", str(tmp_path / "ref"),
+                 "--quiet"]) == 0
+    ref = json.loads((tmp_path / "ref" / "identification.json").read_text())["parameters"]
+    for key in ("mass", "inertia", "com_offset_x", "thruster3_force", "valve_delay_open"):
+        assert got[key]["value"] == pytest.approx(ref[key]["value"], rel=1e-9, abs=1e-12)
