@@ -723,7 +723,10 @@ def test_measurement_sync_pairs_a_late_pose_with_the_encoder_reading_of_its_time
         return MocapPose(stamp_ns, np.array([1.0, 2.0]), yaw_quaternion(theta), theta,
                          np.array([0.1, 0.2]), 0.3)
 
-    assert sync.pair(pose(0, 0.5), None) == (None, None)  # no encoder reading yet
+    # no encoder reading yet: the pose alone, its wheel speed unknown (NaN, not fused)
+    y, y_time = sync.pair(pose(0, 0.5), None)
+    np.testing.assert_array_equal(y[:6], [1.0, 2.0, 0.5, 0.1, 0.2, 0.3])
+    assert math.isnan(y[6]) and y_time == 0.0
     for k in range(5):
         sync.pair(None, WheelEncoder(k * 100_000_000, 10.0 * k))
     y, y_time = sync.pair(pose(200_000_000, 0.5), WheelEncoder(500_000_000, 50.0))
