@@ -65,12 +65,16 @@ TOLERANCE = {"mass": 0.01, "inertia": 0.01, "com_offset": 1.5e-3, "force": 0.02,
              "angle": math.radians(0.5), "delay": 3e-3, "lag": 2e-3, "wheel_inertia": 0.002}
 
 
-def test_a_known_plant_is_identified_to_the_noise_floor(sysid_log: Path, tmp_path: Path,
-                                                        capsys: Any) -> None:
-    out = tmp_path / "id"
-    assert main(["identify", str(sysid_log), "--no-floor", "--out", str(out)]) == 0
-    capsys.readouterr()
-    data = json.loads((out / "identification.json").read_text())
+@pytest.fixture(scope="module")
+def identified(sysid_log: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``flatfloor identify`` of the run's own log (no floor model): its output folder."""
+    out = tmp_path_factory.mktemp("identified") / "id"
+    assert main(["identify", str(sysid_log), "--no-floor", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_a_known_plant_is_identified_to_the_noise_floor(identified: Path) -> None:
+    data = json.loads((identified / "identification.json").read_text())
     p = data["parameters"]
     z = []
     for key, truth in _truth().items():
@@ -104,7 +108,7 @@ def test_a_known_plant_is_identified_to_the_noise_floor(sysid_log: Path, tmp_pat
         math.radians(SENSORS["sigma_angle_deg"]), rel=0.25)
     assert data["residual_rms"]["wheel"] == pytest.approx(SENSORS["sigma_wheel"], rel=0.25)
     # identified.yaml is a config the run takes: both sections, the identified values
-    cfg = load_config([str(out / "identified.yaml")], [])
+    cfg = load_config([str(identified / "identified.yaml")], [])
     assert cfg.platform.mass == pytest.approx(p["mass"]["value"])
     assert cfg.platform.com_offset == pytest.approx(
         (p["com_offset_x"]["value"], p["com_offset_y"]["value"]))
@@ -112,7 +116,7 @@ def test_a_known_plant_is_identified_to_the_noise_floor(sysid_log: Path, tmp_pat
         (p["valve_delay_open"]["value"], p["valve_delay_close"]["value"]))
     assert [t.force for t in cfg.platform.thrusters] == pytest.approx(
         [p[f"thruster{i}_force"]["value"] for i in range(8)])
-    assert (out / "fits.png").stat().st_size > 10_000
+    assert (identified / "fits.png").stat().st_size > 10_000
     assert data["floor"] is None and data["not_excited"] == []
 
 
@@ -164,8 +168,8 @@ def test_a_log_without_commands_is_refused(tmp_path: Path, capsys: Any) -> None:
     assert status == 2 and "no valve commands" in err and "Traceback" not in err
 
 
-def test_a_platform_recording_with_only_the_four_topics(sysid_log: Path, tmp_path: Path,
-                                                        capsys: Any) -> None:
+def test_a_platform_recording_with_only_the_four_topics(sysid_log: Path, identified: Path,
+                                                        tmp_path: Path, capsys: Any) -> None:
     """A real platform's recording: /mocap/pose as a plain geometry_msgs/PoseStamped (no
     velocity), the commands and the encoder, no truth and no configuration in the log (the
     nominal platform given with --config): the same estimates as from the run's own log."""
@@ -192,8 +196,6 @@ def test_a_platform_recording_with_only_the_four_topics(sysid_log: Path, tmp_pat
                    "--out", str(tmp_path / "id"), "--quiet"])
     assert status == 0, capsys.readouterr().err
     got = json.loads((tmp_path / "id" / "identification.json").read_text())["parameters"]
-    assert main(["identify", str(sysid_log), "--no-floor", "--out", str(tmp_path / "ref"),
-                 "--quiet"]) == 0
-    ref = json.loads((tmp_path / "ref" / "identification.json").read_text())["parameters"]
+    ref = json.loads((identified / "identification.json").read_text())["parameters"]
     for key in ("mass", "inertia", "com_offset_x", "thruster3_force", "valve_delay_open"):
         assert got[key]["value"] == pytest.approx(ref[key]["value"], rel=1e-9, abs=1e-12)

@@ -28,9 +28,9 @@ def add_identify_parser(sub: Any) -> None:
     p.add_argument("--config", action="append", default=[], metavar="FILE.yaml",
                    help="the nominal platform (its platform: section; default: the first "
                    "log's configuration)")
-    p.add_argument("--floor-spacing", type=float, default=1.0, metavar="M",
-                   help="knot spacing of the learnt height map [m] (default 1; finer maps "
-                   "need more coverage than a 5-minute log gives)")
+    p.add_argument("--floor-spacing", type=float, default=0.5, metavar="M",
+                   help="knot spacing of the learnt height map [m] (default 0.5, about the "
+                   "pads' circle; finer maps need more coverage than a 5-minute log gives)")
     p.add_argument("--no-floor", action="store_true",
                    help="do not learn the floor (a level floor is assumed)")
     add_overwrite(p)

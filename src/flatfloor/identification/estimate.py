@@ -6,15 +6,17 @@ the form a log can test:
 - the centre of mass moves as ``p̈ = R(θ) Σ_i s_i(t) g(t) b_i + a_floor(p)``, with
   ``b_i = f_i d_i / m`` (each thruster's body-frame acceleration), ``s_i(t)`` its valve open
   (the commands delayed by ``δ_open`` on opening, ``δ_close`` on closing), ``g(t) = 1 −
-  droop (n_open − 1)`` the regulator's droop, and ``a_floor = −g₀ ∇h`` of a height map ``h``
-  (a tensor B-spline, its slope at the centre: the mean of the three pads' for a smooth map;
-  the floor's torque is not modelled);
+  droop (n_open − 1)`` the regulator's droop, and ``a_floor`` the slope of a height map ``h``
+  (a tensor B-spline) felt at each of the three air-bearing pads with its share of the
+  weight, ``a_floor = −g Σ_k w_k ∇h(p_k)``;
 - the motion capture sees the point ``p − R(θ) c`` (``c``: the centre of mass from the
   tracked point, body frame);
-- the body turns as ``θ̈ = Σ_i s_i g a_i − k τ_m + k_v ω_w + k_c sgn(ω_w)``
+- the body turns as ``θ̈ = Σ_i s_i g a_i − k τ_m + k_v ω_w + k_c sgn(ω_w) + α_floor``
   (``a_i = f_i ℓ_i / I``, ``k = 1/I``; the wheel's friction reacts on the body), and the
   wheel as ``ω̇_w = (τ_m − c_v ω_w − c_c sgn ω_w) / I_w``, with ``τ_m`` the motor torque: its
-  command, clipped, through a first-order lag ``T_m``.
+  command, clipped, through a first-order lag ``T_m``; ``α_floor = −(m g / I) Σ_k w_k
+  ℓ_k × ∇h(p_k)`` is the pads' torque (``ℓ_k`` a pad from the centre of mass, world frame;
+  ``m / I`` the nominal's: the map's coefficients stay linear);
 
 Integrated twice (once for the wheel) on a 1 ms grid, every term is a regressor of the
 measured pose and wheel speed, linear in its coefficient; the unknown start of each window
@@ -75,14 +77,25 @@ class Setup:
     wheel_inertia: float
     wheel_torque_limit: float
     wheel_speed_limit: float
+    com_offset: NDArray[np.float64]  # (2,) nominal centre of mass, geometric centre [m]
+    pads: NDArray[np.float64]  # (p, 2) floor contacts, body frame, geometric centre [m]
+    pad_shares: NDArray[np.float64]  # (p,) each contact's share of the weight
 
     @classmethod
     def from_config(cls, cfg: dict[str, Any]) -> Setup:
+        """The nominal platform of a configuration (as a dict); the floor is felt at the
+        three air-bearing pads unless ``floor.contact`` says ``single`` (a simulation's
+        point contact)."""
         platform = PlatformConfig(**(cfg.get("platform") or {}))
         p = platform.to_platform()
+        if (cfg.get("floor") or {}).get("contact", "pads") == "single":
+            pads, shares = np.zeros((1, 2)), np.ones(1)
+        else:
+            pads, shares = p.pad_positions(), p.pad_loads(1.0)
         return cls(p.n_thrusters, np.array(p.positions), np.array(p.directions),
                    np.array(p.forces), p.mass, p.inertia, p.wheel_inertia,
-                   p.wheel_torque_limit, p.wheel_speed_limit)
+                   p.wheel_torque_limit, p.wheel_speed_limit, np.array(p.com_offset),
+                   pads, shares)
 
 
 @dataclass
@@ -207,20 +220,23 @@ class Problem:
         fixed_th["k_coul"] = _double(sgn, k)
         if self.floor is not None:  # on a 10 ms grid: the floor changes slowly along a track
             sub = FLOOR_SUBSTEP
-            gx, gy = self.floor.slope_regressors(px[::sub], py[::sub])
+            accels = self.floor.contact_regressors(
+                px[::sub], py[::sub], th[::sub], self.setup.pads, self.setup.pad_shares,
+                self.setup.com_offset, self.setup.mass / self.setup.inertia)
             kf = k / sub
-            for key_prefix, mat, target in (("", gx, fixed_x), ("", gy, fixed_y)):
-                h = sub * DT
-                v = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(-GRAVITY * mat, axis=0)
-                               ]) * h
+            h = sub * DT
+            n_sub = len(px[::sub])  # the integrated columns have n_sub + 1 rows
+            lo = np.clip(np.floor(kf).astype(int), 0, n_sub)
+            hi = np.clip(lo + 1, 0, n_sub)
+            f = (kf - lo)[:, None]
+            for mat, target in zip(accels, (fixed_x, fixed_y, fixed_th), strict=True):
+                mat = GRAVITY * mat
+                v = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(mat, axis=0)]) * h
                 c2 = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(
-                    v[:-1] * h - GRAVITY * mat * (0.5 * h * h), axis=0)])
-                lo = np.clip(np.floor(kf).astype(int), 0, len(c2) - 1)
-                hi = np.clip(lo + 1, 0, len(c2) - 1)
-                f = (kf - lo)[:, None]
+                    v[:-1] * h + mat * (0.5 * h * h), axis=0)])
                 at = c2[lo] * (1 - f) + c2[hi] * f
                 for j in range(mat.shape[1]):
-                    target[f"{key_prefix}h{j}"] = at[:, j]
+                    target[f"h{j}"] = at[:, j]
         part["fixed"] = (fixed_x, fixed_y, fixed_th)
         part["fixed_w"] = ({"w_visc": _single(-w, ke), "w_coul": _single(-sgn, ke)}
                            if len(ke) else {})
@@ -351,7 +367,7 @@ class Problem:
         pos = {j: p for p, j in enumerate(cols)}
         d = self.floor.smoothness()  # (m, size): second differences of the coefficients
         rows = []
-        lam = self.floor.prior_weight
+        lam = 1.0 / (self.floor.spacing**2 * self.floor.curvature)
         for row in d:
             r = np.zeros(len(cols))
             for jj, v in zip(idx, row, strict=True):

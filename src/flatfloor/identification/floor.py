@@ -1,12 +1,12 @@
 """The floor's height map as identification learns it: a uniform cubic B-spline surface.
 
 ``h(x, y) = Σ η_ij B_i(x) B_j(y)`` over the area the platform traversed (plus a margin),
-knots every :attr:`FloorBasis.spacing`; its slope ``∇h`` pushes the platform with ``−m g ∇h``
-(at the centre: the mean over the three pads of a smooth map); its torque is not
-modelled. The absolute height and the
-heights far from the track are not seen by a log: a weak smoothness prior (second
-differences) holds them, and :meth:`FloorBasis.confidence` marks where the data, not the
-prior, sets the slope.
+knots every :attr:`FloorBasis.spacing`; its slope pushes each air-bearing pad with
+``−N_k ∇h`` (``N_k`` the pad's load), which moves and turns the platform
+(:meth:`FloorBasis.contact_regressors`). The absolute height and the heights far from the
+track are not seen by a log: a smoothness prior (second differences, on the scale of
+:data:`CURVATURE`) holds them, and the identification's confidence mask marks where the
+data, not the prior, sets the slope.
 """
 
 from __future__ import annotations
@@ -17,6 +17,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+CURVATURE = 1e-3
+"""The smoothness prior's curvature scale [1/m]: a floor levelled to a millimetre over
+metres bends by about this much."""
 
 
 def _cubic(u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -33,7 +37,9 @@ class FloorBasis:
     """A cubic B-spline height map over a rectangle.
 
     x0, y0 : the rectangle's lower corner [m]; cells_x, cells_y : its cells; spacing : the
-    cell (knot) size [m]; prior_weight : the smoothness prior's weight (in whitened units)
+    cell (knot) size [m]; curvature : the smoothness prior's scale, the floor's expected
+    curvature [1/m] (a coefficient's second difference over spacing², in units of it, is
+    one more whitened residual)
     """
 
     x0: float
@@ -41,10 +47,10 @@ class FloorBasis:
     cells_x: int
     cells_y: int
     spacing: float
-    prior_weight: float = 1.0
+    curvature: float = CURVATURE
 
     @classmethod
-    def around(cls, xs: NDArray[np.float64], ys: NDArray[np.float64], spacing: float = 1.0,
+    def around(cls, xs: NDArray[np.float64], ys: NDArray[np.float64], spacing: float = 0.5,
                margin: float = 0.5) -> FloorBasis:
         """The basis over the bounding box of the traversed points, with a margin."""
         x0, x1 = float(np.min(xs)) - margin, float(np.max(xs)) + margin
@@ -91,15 +97,31 @@ class FloorBasis:
                 np.add.at(gy, (rows, col), bx[a] * dy[b] / self.spacing)
         return h, gx, gy
 
-    def slope_regressors(self, px: NDArray[np.float64], py: NDArray[np.float64]
-                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The floor's slope at the platform's centre, per coefficient: (∂/∂x, ∂/∂y), each
-        (k, size). On three pads the platform feels the mean of the pads' slopes, which for
-        a map smooth over the pads' circle is the centre's; modelled at the pads (or with
-        their torque), heights between and beside the pads' tracks are free to grow for a
-        little of the noise, and the map is lost."""
-        _, gx, gy = self.design(px, py)
-        return gx, gy
+    def contact_regressors(self, px: NDArray[np.float64], py: NDArray[np.float64],
+                           theta: NDArray[np.float64], pads: NDArray[np.float64],
+                           shares: NDArray[np.float64], com: NDArray[np.float64],
+                           mass_over_inertia: float
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                      NDArray[np.float64]]:
+        """The floor's accelerations per coefficient and per unit of gravity, (p̈_x, p̈_y, θ̈)
+        / g each (k, size), of a platform whose geometric centre is at (px, py) [m] with
+        heading theta [rad], each (k,): at each contact ``pads[j]`` (body frame from the
+        geometric centre, (p, 2) [m]) the force ``−shares[j] m g ∇h``, and its torque about
+        the centre of mass ``com`` (body frame, (2,) [m]) divided by the inertia
+        (``mass_over_inertia`` [1/m²])."""
+        c, s = np.cos(theta), np.sin(theta)
+        ax = np.zeros((len(px), self.size))
+        ay = np.zeros_like(ax)
+        alpha = np.zeros_like(ax)
+        for (rx, ry), w in zip(pads, shares, strict=True):
+            wx, wy = c * rx - s * ry, s * rx + c * ry  # the pad from the centre, world frame
+            _, gx, gy = self.design(px + wx, py + wy)
+            lx = wx - (c * com[0] - s * com[1])  # … and from the centre of mass
+            ly = wy - (s * com[0] + c * com[1])
+            ax -= w * gx
+            ay -= w * gy
+            alpha -= w * mass_over_inertia * (lx[:, None] * gy - ly[:, None] * gx)
+        return ax, ay, alpha
 
     def smoothness(self) -> NDArray[np.float64]:
         """Second differences of the coefficients along x and along y, (m, size)."""
