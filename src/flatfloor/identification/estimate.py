@@ -263,9 +263,9 @@ class Problem:
             sg = s_open * g[:, None]
             k = part["k"]
             c, s = part["c"], part["s"]
-            cols_x: dict[str, NDArray[np.float64]] = dict(part["fixed"][0])
-            cols_y: dict[str, NDArray[np.float64]] = dict(part["fixed"][1])
-            cols_th: dict[str, NDArray[np.float64]] = dict(part["fixed"][2])
+            cols_x: dict[str, NDArray[np.float64]] = {}
+            cols_y: dict[str, NDArray[np.float64]] = {}
+            cols_th: dict[str, NDArray[np.float64]] = {}
             for i in range(self.setup.n):
                 cols_x[f"bx{i}"] = _double(sg[:, i] * c, k)
                 cols_y[f"bx{i}"] = _double(sg[:, i] * s, k)
@@ -274,33 +274,51 @@ class Problem:
                 cols_th[f"a{i}"] = _double(sg[:, i], k)
             tau = motor_torque(t, rec, self.setup, part["w"], t_m)
             cols_th["k_inv_i"] = _double(-tau, k)
-            cols_w = dict(part["fixed_w"])
+            cols_w: dict[str, NDArray[np.float64]] = {}
             if len(part["ke"]):
                 cols_w["inv_iw"] = _single(tau, part["ke"])
-            p2 = part["P2"]
-            for chan, cols, y in (("x", cols_x, rec.pose[:, 0]), ("y", cols_y, rec.pose[:, 1]),
-                                  ("theta", cols_th, rec.pose[:, 2])):
-                a = np.zeros((len(y), len(names)))
-                for j, nm in enumerate(names):
-                    if nm in cols:
-                        a[:, j] = cols[nm]
-                blocks_a.append(p2(a))
-                blocks_y.append(p2(y[:, None])[:, 0])
+            channels = [("x", cols_x, rec.pose[:, 0], part["P2"]),
+                        ("y", cols_y, rec.pose[:, 1], part["P2"]),
+                        ("theta", cols_th, rec.pose[:, 2], part["P2"])]
+            if part["P1e"] is not None:
+                channels.append(("wheel", cols_w, rec.enc_w, part["P1e"]))
+            fixed = self._fixed_projected(part, names)
+            for chan, cols, y, project in channels:
+                # the columns that do not depend on nl are projected once (the floor's many)
+                a = fixed[chan].copy()
+                idx = [j for j, nm in enumerate(names) if nm in cols]
+                a[:, idx] += project(np.column_stack([cols[names[j]] for j in idx]))
+                blocks_a.append(a)
+                blocks_y.append(part["y_projected"][chan])
                 slices.append(slice(row, row + len(y)))
                 row += len(y)
                 self._chan_names.append(chan)
-            if part["P1e"] is not None:
-                y = rec.enc_w
-                a = np.zeros((len(y), len(names)))
-                for j, nm in enumerate(names):
-                    if nm in cols_w:
-                        a[:, j] = cols_w[nm]
-                blocks_a.append(part["P1e"](a))
-                blocks_y.append(part["P1e"](y[:, None])[:, 0])
-                slices.append(slice(row, row + len(y)))
-                row += len(y)
-                self._chan_names.append("wheel")
         return names, np.vstack(blocks_a), np.concatenate(blocks_y), slices
+
+    def _fixed_projected(self, part: dict[str, Any], names: list[str]
+                         ) -> dict[str, NDArray[np.float64]]:
+        """Each channel's columns that do not depend on the nonlinear parameters (the floor,
+        the centre of mass, the wheel's friction), windows' starts projected out, and its
+        projected measurements (``part["y_projected"]``): computed once per recording."""
+        if "fixed_projected" not in part:
+            rec: Recording = part["rec"]
+            fx, fy, fth = part["fixed"]
+            chans = [("x", fx, len(rec.pose), part["P2"], rec.pose[:, 0]),
+                     ("y", fy, len(rec.pose), part["P2"], rec.pose[:, 1]),
+                     ("theta", fth, len(rec.pose), part["P2"], rec.pose[:, 2])]
+            if part["P1e"] is not None:
+                chans.append(("wheel", part["fixed_w"], len(rec.enc_w), part["P1e"],
+                              rec.enc_w))
+            out, ys = {}, {}
+            for chan, cols, rows, project, y in chans:
+                a = np.zeros((rows, len(names)))
+                for j, nm in enumerate(names):
+                    if nm in cols:
+                        a[:, j] = cols[nm]
+                out[chan] = project(a)
+                ys[chan] = project(y[:, None])[:, 0]
+            part["fixed_projected"], part["y_projected"] = out, ys
+        return part["fixed_projected"]
 
     def names(self) -> list[str]:
         n = self.setup.n
