@@ -24,7 +24,9 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sysid import CLI, draw  # noqa: E402
 
-TRACKERS = {"paper_tracker": ["--config", "configs/paper_tracker.yaml"], "default": []}
+ROOT = Path(__file__).resolve().parents[1]
+TRACKERS = {"paper_tracker": ["--config", str(ROOT / "configs" / "paper_tracker.yaml")],
+            "default": []}
 SCENARIOS = ("line", "semicircle")
 FLOOR = {"map": "default", "height_range": 0.0008, "contact": "pads"}
 
