@@ -128,7 +128,8 @@ def test_what_a_log_does_not_excite_is_flagged_not_guessed(sysid_log: Path) -> N
     on = rec.cmd_on.copy()
     on[:, 5] = False
     no_wheel = dataclasses.replace(no_wheel, cmd_on=on)
-    est = physical(fit(Problem([no_wheel], Setup.from_config(rec.config), None)))
+    # one pass: what is excited does not depend on the channels' weights being converged
+    est = physical(fit(Problem([no_wheel], Setup.from_config(rec.config), None), iterations=1))
     for key in ("wheel_inertia", "wheel_friction_viscous", "wheel_friction_coulomb",
                 "thruster5_force", "thruster5_angle"):
         assert est[key].value is None and est[key].sigma is None, key
