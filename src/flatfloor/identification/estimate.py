@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -50,8 +50,8 @@ from numpy.typing import NDArray
 from flatfloor.config import PlatformConfig
 from flatfloor.identification.data import Recording
 from flatfloor.identification.floor import FloorBasis
+from flatfloor.sim.actuators import G0 as GRAVITY
 
-GRAVITY = 9.80665
 DT = 0.001
 """The integration grid [s] (the plant's physics step)."""
 WINDOW_S = 12.0
@@ -96,16 +96,6 @@ class Setup:
                    np.array(p.forces), p.mass, p.inertia, p.wheel_inertia,
                    p.wheel_torque_limit, p.wheel_speed_limit, np.array(p.com_offset),
                    pads, shares)
-
-
-@dataclass
-class Channel:
-    """One measured channel of one recording: samples, their windows, the regressors."""
-
-    name: str
-    y: NDArray[np.float64]  # (k,) measurements, the windows' starts projected out
-    cols: dict[str, NDArray[np.float64]] = field(default_factory=dict)  # name → (k,), projected
-    sigma: float = 1.0
 
 
 def _grid_index(t: NDArray[np.float64], t_grid0: float) -> NDArray[np.int64]:
@@ -181,6 +171,7 @@ class Problem:
         self.setup = setup
         self.floor = floor
         self.window_s = window_s
+        self._prior_rows: tuple[NDArray[np.float64], NDArray[np.int64]] | None = None
         self.parts = [self._prepare(r) for r in self.recs]
 
     # ------------------------------------------------------------------ fixed parts
@@ -378,26 +369,18 @@ class Problem:
         and a weak pull to zero for the null space), in the scaled columns."""
         if self.floor is None:
             return None
-        idx = [j for j, nm in enumerate(names) if nm.startswith("h")]
-        if not idx:
-            return None
-        cols = np.flatnonzero(excited)
-        pos = {j: p for p, j in enumerate(cols)}
-        d = self.floor.smoothness()  # (m, size): second differences of the coefficients
-        rows = []
-        lam = 1.0 / (self.floor.spacing**2 * self.floor.curvature)
-        for row in d:
-            r = np.zeros(len(cols))
-            for jj, v in zip(idx, row, strict=True):
-                if v and jj in pos:
-                    r[pos[jj]] = lam * v / scale[jj]
-            rows.append(r)
-        for jj in idx:  # the absolute height (and unseen cells) pulled weakly to zero
-            if jj in pos:
-                r = np.zeros(len(cols))
-                r[pos[jj]] = 1e-3 * lam / scale[jj]
-                rows.append(r)
-        return np.array(rows)
+        if self._prior_rows is None:  # unscaled, every column: built once
+            idx = [j for j, nm in enumerate(names) if nm.startswith("h")]
+            lam = 1.0 / (self.floor.spacing**2 * self.floor.curvature)
+            d = self.floor.smoothness()  # (m, size): second differences of the coefficients
+            rows = np.zeros((d.shape[0] + len(idx), len(names)))
+            rows[: d.shape[0], idx] = lam * d
+            # the absolute height (and unseen cells) pulled weakly to zero
+            rows[d.shape[0] + np.arange(len(idx)), idx] = 1e-3 * lam
+            self._prior_rows = (rows, np.array(idx))
+        rows, idx = self._prior_rows
+        keep = np.concatenate([np.ones(rows.shape[0] - len(idx), bool), excited[idx]])
+        return rows[keep][:, excited] / scale[excited]
 
 
 def _window_projector(t: NDArray[np.float64], win: NDArray[np.int64], degree: int) -> Any:
@@ -483,8 +466,7 @@ def fit(problem: Problem, nl0: Sequence[float] = (0.01, 0.01, 0.01, 0.02),
         sol = problem.solve_linear(nl, sigmas)
         new = {}
         for chan in set(sol["chans"]):
-            rows = np.concatenate([np.arange(sl.start, sl.stop) for c, sl in
-                                   zip(sol["chans"], sol["slices"], strict=True) if c == chan])
+            rows = _channel_rows(sol, chan)
             # residual RMS in the channel's own units, with the windows' starts taken out
             raw = sol["resid"][rows] * sigmas[chan]
             dof_frac = 1.0 - _nuisance_fraction(problem, chan)
@@ -495,12 +477,17 @@ def fit(problem: Problem, nl0: Sequence[float] = (0.01, 0.01, 0.01, 0.02),
     rms = {}
     samples = {}
     for chan in set(sol["chans"]):
-        rows = np.concatenate([np.arange(sl.start, sl.stop) for c, sl in
-                               zip(sol["chans"], sol["slices"], strict=True) if c == chan])
+        rows = _channel_rows(sol, chan)
         rms[chan] = float(np.sqrt(np.mean((sol["resid"][rows] * sigmas[chan]) ** 2)))
         samples[chan] = len(rows)
     return Fit(sol["names"], sol["x"], cov, sol["excited"], nl, nl_ok, sigmas, rms, samples,
                problem, sol)
+
+
+def _channel_rows(sol: dict[str, Any], chan: str) -> NDArray[np.int64]:
+    """The rows of a solution's system that belong to the channel ``chan``."""
+    return np.concatenate([np.arange(sl.start, sl.stop) for c, sl in
+                           zip(sol["chans"], sol["slices"], strict=True) if c == chan])
 
 
 def _nuisance_fraction(problem: Problem, chan: str) -> float:
