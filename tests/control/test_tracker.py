@@ -9,9 +9,10 @@ from test_tvlqr import accelerating_line, rest_trajectory  # the plans the TVLQR
 
 from flatfloor.config import TrackerConfig, TVLQRConfig, WrenchSigmaDeltaConfig, load_config
 from flatfloor.control.allocation import allocator_for
+from flatfloor.control.faults import ThrusterMonitor
 from flatfloor.control.modulators import SigmaDelta, WrenchSigmaDelta
 from flatfloor.control.nodes import ControllerNode, ModulatorNode, trajectory_message
-from flatfloor.control.tracker import ThrusterMonitor, Tracker, tracker_weights, wrench_map
+from flatfloor.control.tracker import Tracker, tracker_weights, wrench_map
 from flatfloor.control.tvlqr import tvlqr
 from flatfloor.messages.types import (
     ControlRequest,

@@ -237,7 +237,8 @@ class ControllerNode(EventSource, Node):
     """Feedback about the planned trajectory: continuous control of the relaxed model.
 
     Inputs: ``estimate`` (``/observer/estimate``), ``trajectory`` (``/planner/trajectory``),
-    and the commands the modulator sent (``thrusters``, ``wheel``: ``/cmd/*``, optional).
+    and the commands the modulator sent (``thrusters``, ``wheel``: ``/cmd/*``, optional), and
+    the motion capture (``mocap``, ``/mocap/pose``, optional).
     Outputs: ``request`` (``/controller/request``) and the ``reference`` being tracked
     (``/controller/reference``).
 
@@ -247,6 +248,9 @@ class ControllerNode(EventSource, Node):
       (n,); wheel torque ``tau`` [N m]; sent at ``t`` [s] and held since) is handed to it
       before its next step, so that it can account for what was really commanded (e.g. the
       impulse a modulator still owes, :mod:`flatfloor.control.tracker`);
+    - ``measured(stamp, velocity)``: each new motion-capture sample's velocity (ẋ, ẏ, θ̇),
+      world frame, taken at ``stamp`` [s] (``mocap``, ``/mocap/pose``, optional; NaN where
+      the capture gives only the pose), e.g. for the tracker's fault monitor;
     - ``handover(previous)``: a controller built for a new trajectory is given the one it
       replaces, to carry over what it has learnt (a disturbance estimate, …);
     - ``warm_up()``: called on the controller built in :meth:`warm_up`, before a real-time
@@ -267,6 +271,7 @@ class ControllerNode(EventSource, Node):
         "trajectory": Port(topics.PLANNER_TRAJECTORY, PlannedTrajectory),
         "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand, optional=True),
         "wheel": Port(topics.CMD_WHEEL, WheelCommand, optional=True),
+        "mocap": Port(topics.MOCAP_POSE, MocapPose, optional=True),
     }
     outputs = {
         "request": Port(topics.CONTROLLER_REQUEST, ControlRequest),
@@ -299,6 +304,7 @@ class ControllerNode(EventSource, Node):
         self.controller: Controller | None = None
         self.trajectory: Trajectory | None = None
         self._cmd: ThrusterCommand | None = None
+        self._pose: MocapPose | None = None
         self._usable: NDArray[np.bool_] | None = None
         self.reset_events()
         return {}
@@ -325,6 +331,13 @@ class ControllerNode(EventSource, Node):
                 wheel = inputs.get("wheel")
                 tau = float(wheel.torque) if isinstance(wheel, WheelCommand) else 0.0
                 sent(cmd.stamp_ns / NS_PER_S, np.asarray(cmd.on, dtype=bool), tau)
+        pose = inputs.get("mocap")
+        if isinstance(pose, MocapPose) and pose is not self._pose and pose.stamp_ns <= t_ns:
+            self._pose = pose
+            measured = getattr(self.controller, "measured", None)
+            if callable(measured):
+                measured(pose.stamp_ns / NS_PER_S, np.array(
+                    [pose.velocity[0], pose.velocity[1], pose.angular_velocity], dtype=float))
         est = inputs.get("estimate")
         if self.controller is None or self.trajectory is None or not isinstance(
             est, StateEstimate

@@ -46,8 +46,10 @@ benchmarks/RESULTS.md.) The published reference stays the mission plan's (the me
 against it); a re-plan that fails leaves the tracker on the mission plan. Its time per
 re-plan is kept in :attr:`Tracker.replan_times` (benchmarks/bench_tracker.py).
 
-A thruster that gives no thrust when commanded is found from the same residuals
-(:class:`ThrusterMonitor`, ``fault_detection``): it is then isolated — the tracker
+A thruster that gives no thrust when commanded is found from the motion capture's
+velocities (handed over by :meth:`Tracker.measured`) or, without them, from the same
+residuals (:class:`~flatfloor.control.faults.ThrusterMonitor`, ``fault_detection``): it is
+then isolated — the tracker
 re-designs its gains and its feedforward on the thrusters left, and publishes which ones
 it uses (``usable``, carried by the controller node on ``/controller/thruster_health``, so
 that the modulator stops opening that valve) — and the controller node logs an event.
@@ -69,6 +71,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flatfloor.config import ControllerBase, PlannerConfig, TrackerConfig, builtin_settings
+from flatfloor.control.faults import ThrusterMonitor
 from flatfloor.control.planner import Planner, PlanResult
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.tvlqr import TVLQR, LqrWeights, bryson_weights, design
@@ -274,9 +277,20 @@ class Tracker:
         body[2] += self._w[2, 0] * min(max(float(tau), -lim), lim)
         theta = float(self._last[1][2])
         self._sent = _to_world(theta, body)
+        if self.monitor is not None:
+            self.monitor.command(t, self._sent_on, min(max(float(tau), -lim), lim), theta,
+                                 float(self._last[1][6]))
         if self.cfg.owed_impulse:
             self.owed += (self._last[2] - self._sent) * self.period_s
             self.owed *= math.exp(-self.period_s / self.cfg.owed_impulse_time_constant)
+
+    def measured(self, stamp: float, velocity: ArrayLike) -> None:
+        """A measured velocity (ẋ, ẏ, θ̇), shape (3,) [m/s, m/s, rad/s], world frame, taken
+        at ``stamp`` [s] (the motion capture's, fed by the controller node): the fault
+        monitor tests the thrusters' pulses on it. Non-finite components (a capture that
+        gives only the pose) are left out."""
+        if self.monitor is not None:
+            self.monitor.measure(stamp, velocity)
 
     def step(self, t: float, x_hat: ArrayLike) -> Array:
         """The relaxed-model control to hold over [t, t + h).
@@ -384,178 +398,6 @@ class Tracker:
             if tc > 0:
                 gain = min(1.0, dt / tc)
                 self.disturbance[axes] += gain * (unexplained[axes] - self.disturbance[axes])
-
-
-class ThrusterMonitor:
-    """Finds a thruster that does not push when it is commanded (a failed valve or nozzle),
-    or pushes when it is not (stuck open).
-
-    Each period it is given the unexplained body wrench r_k [N, N, N m] (the acceleration
-    the estimate shows, less what the commands sent explain: the floor's push, and a
-    thruster's fault) and the valves that were open over that period. Over a sliding window
-    of ``window_s`` the unexplained impulse y = Σ r_k h is regressed on each thruster's
-    commanded impulse φ_i = Σ on_i f̄_i w_i h (w_i its body wrench per newton, the torque
-    scaled by 1 / ``torque_scale`` so that force and torque weigh alike), one thruster at a
-    time and about the means: y ≈ b − δ_i φ_i, b a push common to the windows (the floor's,
-    a thruster stuck open), δ_i the fraction of its thrust that thruster i did not give. The
-    sums have a forgetting time of ``memory_s``. A thruster whose δ_i exceeds ``threshold``,
-    with ``min_pulses`` pulses' worth of evidence and a score (the drop in the residuals'
-    squared sum were it missing, over their mean square) above ``min_score``, is reported
-    failed; one whose own push is the common push b (within a third), while no thruster
-    pushing the other way was open half the time (over the same memory: a thruster missing
-    at a duty d leaves a common push of d times its own), is reported
-    stuck open. While the window's push is the opposite of a thruster's within a third (that
-    thruster missing while commanded most of the window looks like its partner stuck open),
-    that thruster is not judged failed. A thruster stuck open against which another is held
-    open all the time cannot be told from that other one failing; it is then not named, and
-    the disturbance observer holds against its push.
-
-    The thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"):
-    no healthy thruster of its runs was reported (with a score threshold of 16 instead of
-    24, healthy thrusters were, and isolating them cost centimetres). The floor's push
-    changes along the path, about 1 N s of unexplained impulse a second on that plant, so a
-    failed thruster is found once it has been commanded a few times: 2.5 s after it failed
-    when the tracker needs it most, later when it is seldom used (its failure then costs
-    little).
-
-    Parameters
-    ----------
-    platform : the controller's model (thruster forces and wrench columns)
-    period_s : controller period h [s]
-    """
-
-    def __init__(
-        self,
-        platform: Platform,
-        period_s: float,
-        window_s: float = 1.0,
-        memory_s: float = 3.0,
-        threshold: float = 0.7,
-        min_pulses: float = 2.0,
-        min_score: float = 24.0,
-        torque_scale: float = 1.0,
-    ) -> None:
-        self.h = float(period_s)
-        n = platform.n_thrusters
-        scale = np.array([1.0, 1.0, 1.0 / torque_scale])
-        self._columns = (np.asarray(platform.wrench_matrix[:, 1:], dtype=float)
-                         * np.asarray(platform.forces, dtype=float) * self.h) * scale[:, None]
-        self._scale = scale
-        self._window = max(1, round(window_s / self.h))
-        self._forget = math.exp(-self.h / memory_s)
-        self.threshold = float(threshold)
-        pulse = float(np.mean(np.linalg.norm(self._columns, axis=0)))
-        self._evidence = min_pulses * self._window * pulse**2
-        self._pushes = self._columns / self.h  # each thruster's wrench, (3, n)
-        self._size = np.linalg.norm(self._pushes, axis=0)
-        self._size_min = float(self._size.min())
-        self._opposite = (  # [i, j]: j pushes against i
-            np.linalg.norm(self._pushes[:, :, None] + self._pushes[:, None, :], axis=0)
-            < self._size[:, None] / 3)
-        self._residuals: list[Array] = []
-        self._commands: list[Array] = []
-        self._y = np.zeros(3)
-        self._c = np.zeros(n)
-
-        self._w = 0.0
-        self._sy = np.zeros(3)
-        self._syy = 0.0
-        self._sp = np.zeros((3, n))
-        self._duty = np.zeros(n)
-        self._s = np.zeros(n)
-        self._q = np.zeros(n)
-        self.min_score = float(min_score)
-        self.deficit = np.zeros(n)
-        """Estimated fraction of each thruster's thrust missing [-]."""
-        self.score = np.zeros(n)
-        """How much better the residuals fit with that thruster missing, in units of their
-        own variance [-] (a χ² statistic of one degree of freedom)."""
-
-    def update(self, unexplained: Array, on: Array, usable: Array) -> tuple[int, str] | None:
-        """Add one period: ``unexplained`` body wrench, shape (3,) [N, N, N m], the
-        acceleration the estimate shows less what the commands sent explain; ``on`` the
-        valves open over it, shape (n,).
-
-        Returns (index, "failed") for a thruster whose push was missing when it was
-        commanded, (index, "stuck open") for one whose push is there throughout (see the
-        class), or None."""
-        r = np.asarray(unexplained, dtype=float) * self._scale * self.h
-        c = np.asarray(on, dtype=float) * usable
-        self._residuals.append(r)
-        self._commands.append(c)
-        self._y = self._y + r
-        self._c = self._c + c
-        if len(self._residuals) > self._window:
-            self._y = self._y - self._residuals.pop(0)
-            self._c = self._c - self._commands.pop(0)
-        y = self._y
-        phi = self._columns * self._c  # (3, n)
-        f = self._forget
-        self._w = f * self._w + 1.0  # Σ 1 (weights)
-        self._sy = f * self._sy + y  # Σ y
-        self._syy = f * self._syy + float(y @ y)  # Σ |y|²
-        self._sp = f * self._sp + phi  # Σ φ_i, (3, n)
-        self._duty = f * self._duty + c  # Σ on_i
-        self._s = f * self._s + phi.T @ y  # Σ φ_iᵀ y
-        self._q = f * self._q + np.einsum("ij,ij->j", phi, phi)  # Σ |φ_i|²
-        # about the means: a bias common to all windows (a force the disturbance observer
-        # has not caught up with, a thruster stuck open) is not a thruster's deficit
-        w = self._w
-        cov = self._s - (self._sp.T @ self._sy) / w
-        var = self._q - np.einsum("ij,ij->j", self._sp, self._sp) / w
-        noise = max((self._syy - float(self._sy @ self._sy) / w) / w, 1e-12)
-        seen = usable & (var > 1e-12)
-        self.deficit[:] = 0.0
-        self.deficit[seen] = -cov[seen] / var[seen]
-        self.score[:] = 0.0
-        self.score[seen] = cov[seen] ** 2 / (var[seen] * noise)
-        bias = self._sy / (w * self._window * self.h)  # [N, N, N m / torque_scale]
-        # the windows' common push: a thruster stuck open? (only a push of at least 2/3 of
-        # the smallest thruster's can be within a third of one)
-        if w >= self._window and float(bias @ bias) >= (2.0 / 3.0 * self._size_min) ** 2:
-            miss = np.linalg.norm(self._pushes - bias[:, None], axis=0)
-            # ... unless a thruster pushing the other way was open much of the window: its
-            # own push missing would look the same
-            duty = self._duty / w  # each valve's open fraction over the same memory
-            clear = ~np.any(self._opposite & (duty[None, :] > 0.5), axis=1)
-            stuck = np.flatnonzero(usable & clear & (miss < self._size / 3))
-            if stuck.size:
-                return int(stuck[np.argmin(miss[stuck])]), "stuck open"
-        # a thruster missing while commanded most of the window looks like its opposite
-        # stuck open: not judged while the window's push is its opposite's (within 1/3, as
-        # for stuck open: commanded more than 2/3 of the window)
-        latest = y / (self._window * self.h)
-        like_stuck = (np.linalg.norm(self._pushes + latest[:, None], axis=0)
-                      < self._size / 3.0)
-        found = np.flatnonzero(seen & ~like_stuck & (self.deficit > self.threshold)
-                               & (var >= self._evidence) & (self.score > self.min_score))
-        if found.size == 0:
-            return None
-        return int(found[np.argmax(self.score[found])]), "failed"
-
-    def restart(self) -> None:
-        """Forget every window seen (after an isolation: the transient that led to it must
-        not count against the thrusters left)."""
-        n = self._s.size
-        self._w, self._syy = 0.0, 0.0
-        self._sy = np.zeros(3)
-        self._sp = np.zeros((3, n))
-        self._duty = np.zeros(n)
-        self._s = np.zeros(n)
-        self._q = np.zeros(n)
-        self._residuals.clear()
-        self._commands.clear()
-        self._y = np.zeros(3)
-        self._c = np.zeros(n)
-
-
-    def forget(self, index: int) -> None:
-        """Drop thruster ``index`` from the regression (it has been isolated)."""
-        self._s[index] = self._q[index] = 0.0
-        self._sp[:, index] = 0.0
-        for c in self._commands:
-            c[index] = 0.0
-        self._c[index] = 0.0
 
 
 def _to_world(theta: float, body: Array) -> Array:

@@ -1,0 +1,458 @@
+"""Finding a failed thruster: the tracker's fault monitor (docs/design.md §4, "The default
+tracker").
+
+Two tests run side by side each controller period:
+
+- :class:`PulseTest` holds each thruster's pulses against the measured velocity. A pulse of
+  the ESA platform's thrusters (10 N for 0.1 s) changes its heading rate by about 1.5 °/s,
+  three times the motion capture's noise on it, and its velocity by 4.4 mm/s: one missing
+  pulse is seen in the next second, where the estimate's velocity (which predicted the
+  pulse) shows it only as the Kalman filter gives up its prediction. It needs a measured
+  velocity (a motion capture that gives only the pose leaves it idle).
+- :class:`ThrusterMonitor` regresses the wrench the estimate's change does not explain on
+  each thruster's commanded impulse (a slower test, used for a failed thruster when no
+  velocity is measured), and finds a thruster stuck open from the push common to the
+  windows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from flatfloor.model.platform import Platform
+
+Array = NDArray[np.float64]
+
+
+@numba.njit(cache=True)
+def _pulse_fit(
+    s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: Array
+) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """The window's fit of :class:`PulseTest`: samples at ``s`` (N,) [s] of the velocity
+    ``nu`` (N, 3), commands at ``tk`` (K,) [s] with their velocity changes ``dk``
+    (K, 3, n + 1) (the wheel's last), period ``h`` [s], the channels' noise ``variance``
+    (3,) (zeros: the window's own).
+
+    Returns pe (N, 3), the unexplained velocity off the lines; pg (N, 3, n), each
+    thruster's g off the lines; centred (N,), s − s̄ [s]; v (3,), the window's residual
+    variance; info (n,) ⟨g_i, P g_i⟩ and cross (n,) ⟨g_i, P e⟩, weighted by 1 / variance.
+    """
+    n_s, n_k, m = s.size, tk.size, dk.shape[2]
+    x = np.zeros((n_s, 3, m + 1))  # [:, :, 0] e, [:, :, 1 + i] g_i (the wheel's last)
+    for j in range(n_s):
+        for k in range(n_k):
+            share = (s[j] - tk[k]) / h
+            if share <= 0.0:
+                continue
+            share = min(share, 1.0)
+            for c in range(3):
+                for i in range(m):
+                    x[j, c, 1 + i] += share * dk[k, c, i]
+        for c in range(3):
+            x[j, c, 0] = nu[j, c] - np.sum(x[j, c, 1:])
+    centred = s - np.mean(s)
+    cc = np.sum(centred**2)
+    for c in range(3):
+        for i in range(m + 1):
+            col = x[:, c, i]
+            col -= np.mean(col)
+            col -= centred * (np.sum(centred * col) / cc)
+            x[:, c, i] = col
+    pe = x[:, :, 0].copy()
+    pg = x[:, :, 1:m].copy()
+    v = np.zeros(3)
+    for c in range(3):
+        v[c] = np.sum(pe[:, c] ** 2) / (n_s - 2)
+    w = np.zeros(3)
+    for c in range(3):
+        w[c] = 1.0 / max(variance[c] if variance[c] > 0.0 else v[c], 1e-12)
+    info = np.zeros(m - 1)
+    cross = np.zeros(m - 1)
+    for i in range(m - 1):
+        for c in range(3):
+            info[i] += w[c] * np.sum(pg[:, c, i] ** 2)
+            cross[i] += w[c] * np.sum(pg[:, c, i] * pe[:, c])
+    return pe, pg, centred, v, info, cross
+
+
+class PulseTest:
+    """Each thruster's pulses against the measured velocity: a generalised likelihood-ratio
+    test of a thrust deficit.
+
+    A command held over [t_k, t_k + h) changes the velocity ν = (ẋ, ẏ, θ̇) (world frame) by
+    Δ_ik = M⁻¹ R(θ_k) w_i f̄_i h for each open thruster i (w_i its body wrench per newton,
+    M = diag(m, m, I), R(θ_k) turning the force into the world frame at the heading the
+    controller had then) and by −M⁻¹ (0, 0, τ_k h) for the wheel's torque τ_k. By a
+    measurement taken at s it has given the share φ(s − t_k) = clip((s − t_k) / h, 0, 1).
+    Over the last N measured velocities ν_j (``window_s``) the part the commands do not
+    explain,
+
+        e_j = ν_j − Σ_k φ(s_j − t_k) (Σ_i on_ik Δ_ik + Δ_wheel,k),
+
+    is, with every thruster healthy, a + b (s_j − s̄) + noise in each channel: the velocity
+    before the window and a constant unexplained acceleration (the floor's push, the
+    disturbance observer's error). Thruster i giving only a fraction 1 − δ of its thrust adds
+    −δ g_ij, g_ij = Σ_k φ(s_j − t_k) on_ik Δ_ik: a step at each of its pulses, which a
+    straight line cannot take. With P the projection off the straight lines and the channels
+    weighted by their noise variance σ_c² (learnt from the windows' residuals), the
+    estimate and the likelihood-ratio statistic are
+
+        δ̂_i = −⟨g_i, P e⟩ / ⟨g_i, P g_i⟩,   s_i = ⟨g_i, P e⟩² / ⟨g_i, P g_i⟩
+
+    (χ² of one degree of freedom when thruster i is healthy). Thruster i is reported failed
+    when s_i > ``min_score``, δ̂_i is within ``deficit`` (a thruster cannot push backwards,
+    nor miss more than all its thrust), no sample is left more than ``outlier`` σ from that
+    fit (a measurement fault is not a thruster's), and no thruster stuck open from some
+    sample of the window on (a ramp of its push, its coefficient within ``deficit``)
+    explains the window as well: just after a valve sticks open, the thrusters fighting it
+    fire into a velocity that bends, which a missing pulse of theirs would also explain.
+
+    Parameters
+    ----------
+    platform : the controller's model (mass, inertia, thruster wrenches and forces)
+    period_s : controller period h [s]
+    window_s : length of the window of measured velocities [s]
+    min_score : s_i above which a thruster is failed [-]
+    deficit : (low, high) range of δ̂_i for a failed thruster [-]
+    outlier : largest residual of a fault's fit, in σ [-]
+    """
+
+    def __init__(
+        self,
+        platform: Platform,
+        period_s: float,
+        window_s: float = 2.0,
+        min_score: float = 30.0,
+        deficit: tuple[float, float] = (0.5, 1.5),
+        outlier: float = 6.0,
+    ) -> None:
+        self.h = float(period_s)
+        self.window_s = float(window_s)
+        self.min_score = float(min_score)
+        self.deficit_range = (float(deficit[0]), float(deficit[1]))
+        self.outlier = float(outlier)
+        w = np.asarray(platform.wrench_matrix, dtype=float)
+        inv = 1.0 / np.array([platform.mass, platform.mass, platform.inertia])
+        # body wrench of each thruster when open, and the wheel's per N m, shape (3, n + 1)
+        self._push = np.column_stack((w[:, 1:] * np.asarray(platform.forces, dtype=float),
+                                      w[:, :1]))
+        self._inv = inv
+        self.n = platform.n_thrusters
+        self._variance: Array | None = None  # per channel [(m/s)², (m/s)², (rad/s)²]
+        self._theta = 0.0  # the heading of the last command [rad]
+        self._speed_limit = float(platform.wheel_speed_limit)
+        self._held_until = -math.inf  # the end of the last command the wheel may not have given
+        self.restart()
+
+    def restart(self) -> None:
+        """Forget the commands and measurements seen (the noise variances stay)."""
+        self._commands: deque[tuple[float, Array]] = deque()  # (t_k, Δ (3, n + 1))
+        self._samples: deque[tuple[float, Array]] = deque()  # (s_j, ν_j (3,))
+        self.estimate = np.zeros(self.n)
+        """δ̂ of each thruster in the last window [-] (0 where not tested)."""
+        self.score = np.zeros(self.n)
+        """s_i of each thruster in the last window [-]."""
+
+    def command(self, t: float, on: Array, tau: float, theta: float,
+                wheel_speed: float = 0.0) -> None:
+        """The command sent at ``t`` [s] for one period: valves ``on`` (bool, shape (n,)),
+        wheel torque ``tau`` [N m] (within its limit), the heading ``theta`` [rad] and wheel
+        speed ``wheel_speed`` [rad/s] the controller estimated then. A wheel within 5 % of
+        its speed limit and asked to go on may not give the torque: no window that holds
+        such a command is tested."""
+        held = abs(wheel_speed) >= 0.95 * self._speed_limit and tau * wheel_speed > 0.0
+        if held:
+            self._held_until = float(t) + self.h
+        c, s = math.cos(theta), math.sin(theta)
+        push = self._push * np.concatenate((np.asarray(on, dtype=float), [float(tau)]))
+        world = np.empty_like(push)
+        world[0] = c * push[0] - s * push[1]
+        world[1] = s * push[0] + c * push[1]
+        world[2] = push[2]
+        self._commands.append((float(t), world * (self._inv * self.h)[:, None]))
+        self._theta = float(theta)
+
+    def measure(self, stamp: float, velocity: Array) -> None:
+        """A measured velocity (ẋ, ẏ, θ̇) [m/s, m/s, rad/s], world frame, taken at ``stamp``
+        [s]; a sample with a non-finite component is left out."""
+        v = np.asarray(velocity, dtype=float).reshape(3)
+        if not np.all(np.isfinite(v)):
+            return
+        if self._samples and stamp <= self._samples[-1][0]:
+            return
+        self._samples.append((float(stamp), v.copy()))
+        while self._samples and self._samples[0][0] < stamp - self.window_s + 1e-9:
+            self._samples.popleft()
+        # commands that ended before the window's first sample give it all their impulse
+        first = self._samples[0][0]
+        while len(self._commands) > 1 and self._commands[1][0] + self.h <= first - self.h:
+            self._commands.popleft()
+
+    @property
+    def ready(self) -> bool:
+        """Whether a full window of measured velocities is there."""
+        n = len(self._samples)
+        return n >= 4 and self._samples[-1][0] - self._samples[0][0] >= (
+            self.window_s - 1.5 * self.h)
+
+    def test(self, usable: Array) -> tuple[int, float] | None:
+        """Test each ``usable`` thruster (bool, shape (n,)) on the window: (index, δ̂) of
+        the one found failed (the highest s_i), or None."""
+        self.estimate[:] = 0.0
+        self.score[:] = 0.0
+        if not self.ready or not self._commands or self._held_until > self._samples[0][0]:
+            return None
+        s = np.array([x[0] for x in self._samples])
+        nu = np.array([x[1] for x in self._samples])  # (N, 3)
+        tk = np.array([c[0] for c in self._commands])
+        dk = np.array([c[1] for c in self._commands])  # (K, 3, n + 1)
+        prior = self._variance if self._variance is not None else np.zeros(3)
+        pe, pg, centred, v, info, cross = _pulse_fit(s, nu, tk, dk, self.h, prior)
+        if self._variance is None:
+            self._variance = np.maximum(v, 1e-12)
+        seen = np.asarray(usable, dtype=bool) & (info > 1e-12)
+        self.estimate[seen] = -cross[seen] / info[seen]
+        self.score[seen] = cross[seen] ** 2 / info[seen]
+        lo, hi = self.deficit_range
+        candidates = np.flatnonzero(seen & (self.estimate > lo) & (self.estimate < hi)
+                                    & (self.score > self.min_score))
+        found = None
+        w = 1.0 / self._variance
+        for i in candidates[np.argsort(-self.score[candidates])]:
+            fit = pe + self.estimate[i] * pg[:, :, i]
+            if np.max(np.abs(fit) * np.sqrt(w)) > self.outlier:
+                continue
+            if self._stuck_score(centred, pe, w) >= self.score[i]:
+                break  # a valve stuck open explains the window as well: not a failure
+            found = (int(i), float(self.estimate[i]))
+            break
+        if found is None:  # a window without a fault teaches the noise (an outlier, or a
+            # transient the lines cannot take, at most 4 times what it knew)
+            self._variance = 0.98 * self._variance + 0.02 * np.clip(
+                v, 1e-12, 4.0 * self._variance)
+        return found
+
+    def _stuck_score(self, centred: Array, pe: Array, w: Array) -> float:
+        """The best likelihood-ratio statistic of a thruster stuck open from some sample of
+        the window on (its push at the heading of the last command), its coefficient within
+        ``deficit``: ``centred`` the samples' times less their mean [s], shape (N,); ``pe``
+        the projected residuals, shape (N, 3); ``w`` the channels' weights, shape (3,)."""
+        c, sn = math.cos(self._theta), math.sin(self._theta)
+        push = self._push[:, : self.n]
+        world = np.array([c * push[0] - sn * push[1], sn * push[0] + c * push[1], push[2]])
+        rate = world * self._inv[:, None]  # each thruster's acceleration when open, (3, n)
+        ramps = np.clip(centred[:, None] - centred[None, :-3], 0.0, None)  # (N, onsets) [s]
+        ramps -= ramps.mean(axis=0)
+        ramps -= np.outer(centred, centred @ ramps) / float(centred @ centred)
+        # a ramp r times a thruster's acceleration a: ⟨r a, r a⟩ = |r|² Σ_c w_c a_c² and
+        # ⟨r a, e⟩ = Σ_c w_c a_c rᵀ e_c
+        info = np.sum(ramps**2, axis=0)[:, None] * (w @ rate**2)[None, :]  # (onsets, n)
+        cross = (ramps.T @ (pe * w)) @ rate  # (onsets, n)
+        ok = info > 1e-12
+        coef = np.divide(cross, info, out=np.zeros_like(info), where=ok)
+        stat = np.where(ok & (coef > self.deficit_range[0]) & (coef < self.deficit_range[1]),
+                        cross * coef, 0.0)
+        return float(stat.max()) if stat.size else 0.0
+
+
+class ThrusterMonitor:
+    """Finds a thruster that does not push when it is commanded (a failed valve or nozzle),
+    or pushes when it is not (stuck open).
+
+    With measured velocities (:meth:`command` and :meth:`measure` fed), a failed thruster is
+    found by the :class:`PulseTest` on them; without, by the regression below. A thruster
+    stuck open is found by the regression's common push in both cases.
+
+    Each period it is given the unexplained body wrench r_k [N, N, N m] (the acceleration
+    the estimate shows, less what the commands sent explain: the floor's push, and a
+    thruster's fault) and the valves that were open over that period. Over a sliding window
+    of ``window_s`` the unexplained impulse y = Σ r_k h is regressed on each thruster's
+    commanded impulse φ_i = Σ on_i f̄_i w_i h (w_i its body wrench per newton, the torque
+    scaled by 1 / ``torque_scale`` so that force and torque weigh alike), one thruster at a
+    time and about the means: y ≈ b − δ_i φ_i, b a push common to the windows (the floor's,
+    a thruster stuck open), δ_i the fraction of its thrust that thruster i did not give. The
+    sums have a forgetting time of ``memory_s``. A thruster whose δ_i exceeds ``threshold``,
+    with ``min_pulses`` pulses' worth of evidence and a score (the drop in the residuals'
+    squared sum were it missing, over their mean square) above ``min_score``, is reported
+    failed; one whose own push is the common push b (within a third), while no thruster
+    pushing the other way was open half the time (over the same memory: a thruster missing
+    at a duty d leaves a common push of d times its own), is reported
+    stuck open. While the window's push is the opposite of a thruster's within a third (that
+    thruster missing while commanded most of the window looks like its partner stuck open),
+    that thruster is not judged failed. A thruster stuck open against which another is held
+    open all the time cannot be told from that other one failing; it is then not named, and
+    the disturbance observer holds against its push.
+
+    The thresholds were set on the hardware-like plant (benchmarks/RESULTS.md, "Tracker"):
+    no healthy thruster of its runs was reported (with a score threshold of 16 instead of
+    24, healthy thrusters were, and isolating them cost centimetres). The floor's push
+    changes along the path, about 1 N s of unexplained impulse a second on that plant, so a
+    failed thruster is found by this regression once it has been commanded a few times: 2.5 s
+    after it failed when the tracker needs it most, later when it is seldom used (the
+    :class:`PulseTest`, on measured velocities, finds it within about a second of its first
+    pulses).
+
+    Parameters
+    ----------
+    platform : the controller's model (thruster forces and wrench columns)
+    period_s : controller period h [s]
+
+    Attributes
+    ----------
+    pulses : the test on the measured velocities
+    """
+
+    def __init__(
+        self,
+        platform: Platform,
+        period_s: float,
+        window_s: float = 1.0,
+        memory_s: float = 3.0,
+        threshold: float = 0.7,
+        min_pulses: float = 2.0,
+        min_score: float = 24.0,
+        torque_scale: float = 1.0,
+    ) -> None:
+        self.h = float(period_s)
+        n = platform.n_thrusters
+        self.pulses = PulseTest(platform, period_s)
+        scale = np.array([1.0, 1.0, 1.0 / torque_scale])
+        self._columns = (np.asarray(platform.wrench_matrix[:, 1:], dtype=float)
+                         * np.asarray(platform.forces, dtype=float) * self.h) * scale[:, None]
+        self._scale = scale
+        self._window = max(1, round(window_s / self.h))
+        self._forget = math.exp(-self.h / memory_s)
+        self.threshold = float(threshold)
+        pulse = float(np.mean(np.linalg.norm(self._columns, axis=0)))
+        self._evidence = min_pulses * self._window * pulse**2
+        self._pushes = self._columns / self.h  # each thruster's wrench, (3, n)
+        self._size = np.linalg.norm(self._pushes, axis=0)
+        self._size_min = float(self._size.min())
+        self._opposite = (  # [i, j]: j pushes against i
+            np.linalg.norm(self._pushes[:, :, None] + self._pushes[:, None, :], axis=0)
+            < self._size[:, None] / 3)
+        self._residuals: list[Array] = []
+        self._commands: list[Array] = []
+        self._y = np.zeros(3)
+        self._c = np.zeros(n)
+
+        self._w = 0.0
+        self._sy = np.zeros(3)
+        self._syy = 0.0
+        self._sp = np.zeros((3, n))
+        self._duty = np.zeros(n)
+        self._s = np.zeros(n)
+        self._q = np.zeros(n)
+        self.min_score = float(min_score)
+        self.deficit = np.zeros(n)
+        """Estimated fraction of each thruster's thrust missing [-]."""
+        self.score = np.zeros(n)
+        """How much better the residuals fit with that thruster missing, in units of their
+        own variance [-] (a χ² statistic of one degree of freedom)."""
+
+    def command(self, t: float, on: Array, tau: float, theta: float,
+                wheel_speed: float = 0.0) -> None:
+        """The command sent at ``t`` (see :meth:`PulseTest.command`)."""
+        self.pulses.command(t, on, tau, theta, wheel_speed)
+
+    def measure(self, stamp: float, velocity: Array) -> None:
+        """A measured velocity (see :meth:`PulseTest.measure`)."""
+        self.pulses.measure(stamp, velocity)
+
+    def update(self, unexplained: Array, on: Array, usable: Array) -> tuple[int, str] | None:
+        """Add one period: ``unexplained`` body wrench, shape (3,) [N, N, N m], the
+        acceleration the estimate shows less what the commands sent explain; ``on`` the
+        valves open over it, shape (n,).
+
+        Returns (index, "failed") for a thruster whose push was missing when it was
+        commanded, (index, "stuck open") for one whose push is there throughout (see the
+        class), or None."""
+        r = np.asarray(unexplained, dtype=float) * self._scale * self.h
+        c = np.asarray(on, dtype=float) * usable
+        self._residuals.append(r)
+        self._commands.append(c)
+        self._y = self._y + r
+        self._c = self._c + c
+        if len(self._residuals) > self._window:
+            self._y = self._y - self._residuals.pop(0)
+            self._c = self._c - self._commands.pop(0)
+        y = self._y
+        phi = self._columns * self._c  # (3, n)
+        f = self._forget
+        self._w = f * self._w + 1.0  # Σ 1 (weights)
+        self._sy = f * self._sy + y  # Σ y
+        self._syy = f * self._syy + float(y @ y)  # Σ |y|²
+        self._sp = f * self._sp + phi  # Σ φ_i, (3, n)
+        self._duty = f * self._duty + c  # Σ on_i
+        self._s = f * self._s + phi.T @ y  # Σ φ_iᵀ y
+        self._q = f * self._q + np.einsum("ij,ij->j", phi, phi)  # Σ |φ_i|²
+        w = self._w
+        bias = self._sy / (w * self._window * self.h)  # [N, N, N m / torque_scale]
+        # the windows' common push: a thruster stuck open? (only a push of at least 2/3 of
+        # the smallest thruster's can be within a third of one)
+        if w >= self._window and float(bias @ bias) >= (2.0 / 3.0 * self._size_min) ** 2:
+            miss = np.linalg.norm(self._pushes - bias[:, None], axis=0)
+            # ... unless a thruster pushing the other way was open much of the window: its
+            # own push missing would look the same
+            duty = self._duty / w  # each valve's open fraction over the same memory
+            clear = ~np.any(self._opposite & (duty[None, :] > 0.5), axis=1)
+            stuck = np.flatnonzero(usable & clear & (miss < self._size / 3))
+            if stuck.size:
+                return int(stuck[np.argmin(miss[stuck])]), "stuck open"
+        if self.pulses.ready:  # the measured velocities say more than the estimate's
+            hit = self.pulses.test(usable)
+            self.deficit[:] = self.pulses.estimate
+            self.score[:] = self.pulses.score
+            return None if hit is None else (hit[0], "failed")
+        # about the means: a bias common to all windows (a force the disturbance observer
+        # has not caught up with, a thruster stuck open) is not a thruster's deficit
+        cov = self._s - (self._sp.T @ self._sy) / w
+        var = self._q - np.einsum("ij,ij->j", self._sp, self._sp) / w
+        noise = max((self._syy - float(self._sy @ self._sy) / w) / w, 1e-12)
+        seen = usable & (var > 1e-12)
+        self.deficit[:] = 0.0
+        self.deficit[seen] = -cov[seen] / var[seen]
+        self.score[:] = 0.0
+        self.score[seen] = cov[seen] ** 2 / (var[seen] * noise)
+        # a thruster missing while commanded most of the window looks like its opposite
+        # stuck open: not judged while the window's push is its opposite's (within 1/3, as
+        # for stuck open: commanded more than 2/3 of the window)
+        latest = y / (self._window * self.h)
+        like_stuck = (np.linalg.norm(self._pushes + latest[:, None], axis=0)
+                      < self._size / 3.0)
+        found = np.flatnonzero(seen & ~like_stuck & (self.deficit > self.threshold)
+                               & (var >= self._evidence) & (self.score > self.min_score))
+        if found.size == 0:
+            return None
+        return int(found[np.argmax(self.score[found])]), "failed"
+
+    def restart(self) -> None:
+        """Forget every window seen (after an isolation: the transient that led to it must
+        not count against the thrusters left)."""
+        n = self._s.size
+        self._w, self._syy = 0.0, 0.0
+        self._sy = np.zeros(3)
+        self._sp = np.zeros((3, n))
+        self._duty = np.zeros(n)
+        self._s = np.zeros(n)
+        self._q = np.zeros(n)
+        self._residuals.clear()
+        self._commands.clear()
+        self._y = np.zeros(3)
+        self._c = np.zeros(n)
+        self.pulses.restart()
+
+    def forget(self, index: int) -> None:
+        """Drop thruster ``index`` from the regression (it has been isolated)."""
+        self._s[index] = self._q[index] = 0.0
+        self._sp[:, index] = 0.0
+        for c in self._commands:
+            c[index] = 0.0
+        self._c[index] = 0.0
+
+
