@@ -10,8 +10,10 @@ floor's slope field against the truth's over the traversed area (correlation).
 
 The peer, in the same run, is the nominal model: its error against the same truths.
 
-Run: ``.venv/bin/python benchmarks/bench_sysid.py [N_PLANTS] [WORKERS]`` (default 20 and 2:
-about 20 minutes on 2 cores)
+Run: ``.venv/bin/python benchmarks/bench_sysid.py [N_PLANTS] [WORKERS] [--floor flat]``
+(default 20 and 2: about 20 minutes on 2 cores). ``--floor flat`` flies the same plants on a
+level floor: what the platform's parameters come to when no floor is there to confound them
+(no floor correlation then).
 """
 
 from __future__ import annotations
@@ -85,7 +87,11 @@ def truths(plant: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def one(seed: int, root: str) -> dict[str, Any]:
+PAPER_FLOOR = {"map": "default", "height_range": 0.0008, "contact": "pads"}
+FLAT_FLOOR = {"map": "flat", "contact": "pads"}
+
+
+def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR) -> dict[str, Any]:
     from flatfloor.config import load_config
     from flatfloor.sim.floor import load_floor
 
@@ -94,8 +100,7 @@ def one(seed: int, root: str) -> dict[str, Any]:
     plant = draw(seed)
     cfg_file = work / "plant.yaml"
     cfg_file.write_text(yaml.safe_dump({
-        "plant": plant, "floor": {"map": "default", "height_range": 0.0008, "contact": "pads"},
-        "seed": seed}, sort_keys=False))
+        "plant": plant, "floor": floor_cfg, "seed": seed}, sort_keys=False))
     run = subprocess.run([*CLI, "run", "sysid", "--config", str(cfg_file), "--quiet", "--out",
                           str(work / "run")], capture_output=True, text=True)
     if run.returncode:
@@ -124,7 +129,7 @@ def one(seed: int, root: str) -> dict[str, Any]:
     floor = load_floor(fcfg)
     fl = data["floor"]
     corr = math.nan
-    if fl is not None:
+    if fl is not None and floor_cfg["map"] != "flat":
         import numpy as np
         from PIL import Image
 
@@ -155,10 +160,15 @@ def one(seed: int, root: str) -> dict[str, Any]:
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
-    workers = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    flat = "--floor" in sys.argv and sys.argv[sys.argv.index("--floor") + 1] == "flat"
+    if flat:
+        args.remove("flat")
+    n = int(args[0]) if args else 20
+    workers = int(args[1]) if len(args) > 1 else 2
+    floor_cfg = FLAT_FLOOR if flat else PAPER_FLOOR
     with tempfile.TemporaryDirectory() as root, ProcessPoolExecutor(workers) as pool:
-        results = list(pool.map(one, range(n), [root] * n))
+        results = list(pool.map(one, range(n), [root] * n, [floor_cfg] * n))
     bad = [r for r in results if "error" in r]
     for r in bad:
         print(f"plant {r['seed']}: {r['error']}")
@@ -171,7 +181,8 @@ def main() -> None:
         "wheel motor lag": ["wheel_motor_time_constant"], "wheel inertia": ["wheel_inertia"],
         "wheel friction": ["wheel_friction_viscous", "wheel_friction_coulomb"],
     }
-    print(f"## {len(good)} random plants, one 300 s sysid log each\n")
+    print(f"## {len(good)} random plants, one 300 s sysid log each, floor "
+          f"{'level' if flat else 'the paper map (0.8 mm, pads)'}\n")
     print("| parameter | worst error | median error | nominal's worst error | within ±3σ "
           "| flagged |")
     print("|---|---|---|---|---|---|")
@@ -207,8 +218,9 @@ def main() -> None:
               f"{max(nerrs):.3g}{unit} | {within}/{len(z)} | {flagged} |")
     corr = [r["floor_corr"] for r in good]
     print(f"\nall estimates within ±3σ: {inside}/{total} = {100 * inside / max(total, 1):.1f} %")
-    print(f"floor slope correlation over the traversed area: min {min(corr):.3f}, "
-          f"median {np.median(corr):.3f}")
+    if not flat:
+        print(f"floor slope correlation over the traversed area: min {min(corr):.3f}, "
+              f"median {np.median(corr):.3f}")
     print(f"sysid runs: e_xy mean {np.mean([r['e_xy_m'] for r in good]) * 100:.2f} cm, "
           f"impulse mean {np.mean([r['impulse_Ns'] for r in good]):.0f} N s")
 

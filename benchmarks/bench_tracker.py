@@ -18,7 +18,8 @@ benchmarks/RESULTS.md ("Tracker: accuracy against gas"):
   at its speed limit and loops in the ground track;
 - the checks of the issue, each ✓ or ✗;
 - a thruster failing at t = 30 s on the semicircle, each of the eight in turn: when it was
-  found and the tracking that followed;
+  first commanded after that, when it was found, and the tracking that followed; the same
+  with each thruster sticking open instead;
 - re-planning: the time of a re-plan (plan and gains) and of the tracker's whole step when
   it re-plans at every period, median and 99th percentile, on the estimates of a
   paper_hardware semicircle flown that way (``controller.replan_lead=0``,
@@ -93,9 +94,15 @@ def one_run(job: tuple[str, str, str, list[str], list[str]]) -> dict[str, Any]:
     run = flatfloor.run(scenario, cfg, seed=cfg.seed)
     wall = time.perf_counter() - t0
     ts = run.timeseries
+    t = np.asarray(ts["t"])
+    first = {}  # each thruster's first command at or after FAULT_AT [s]
+    for k in range(cfg.platform.to_platform().n_thrusters):
+        on = np.flatnonzero((np.asarray(ts[f"f{k}"]) > 0) & (t >= FAULT_AT - 1e-9))
+        first[k] = float(t[on[0]]) if on.size else None
     return {"variant": variant, "plant": plant, "overrides": overrides, "metrics": run.metrics,
-            "crossings": self_crossings(ts["x"], ts["y"]), "wall_s": wall,
-            "events": [e for e in run.events if e["source"] == "controller"]}
+            "crossings": self_crossings(ts["x"], ts["y"]), "wall_s": wall, "first": first,
+            "events": [e for e in run.events if e["source"] == "controller"
+                       or "left the floor" in e["event"]]}
 
 
 def jobs(seeds: range, rough: range) -> list[tuple[str, str, str, list[str], list[str]]]:
@@ -114,6 +121,10 @@ def jobs(seeds: range, rough: range) -> list[tuple[str, str, str, list[str], lis
         out.append((f"fault {k}", "paper_hardware semicircle", "semicircle", [HARDWARE],
                     [f"plant.fault_schedule=[{{at: {FAULT_AT:g}, thruster: {k}, "
                      "fault: failed}]", "seed=0", "floor.roughness.seed=0"]))
+    for k in range(8):  # ... and sticking open
+        out.append((f"stuck {k}", "paper_hardware semicircle", "semicircle", [HARDWARE],
+                    [f"plant.fault_schedule=[{{at: {FAULT_AT:g}, thruster: {k}, "
+                     "fault: stuck_open}]", "seed=0", "floor.roughness.seed=0"]))
     return out
 
 
@@ -204,23 +215,57 @@ def checks(results: list[dict[str, Any]]) -> list[str]:
 
 
 def fault_table(results: list[dict[str, Any]]) -> list[str]:
+    def controller(r: dict[str, Any]) -> list[dict[str, Any]]:
+        return [e for e in r["events"] if e["source"] == "controller"]
+
+    def left(r: dict[str, Any]) -> str:
+        gone = [e for e in r["events"] if "left the floor" in e["event"]]
+        return f"; the platform left the floor at {gone[0]['t']:.1f} s" if gone else ""
+
     lines = [f"| thruster failing at t = {FAULT_AT:g} s (semicircle, paper_hardware, seed 0) | "
-             "found at [s] (after) | e_\\|x,y\\| [cm] | e_θ [°] | firings/s | "
-             "wheel saturated [s] | what the controller logged |", "|---|---|---|---|---|---|---|"]
+             "first commanded after [s] | found at [s] | found after failing [s] | "
+             "found after its first pulse [s] | e_\\|x,y\\| [cm] | e_θ [°] | firings/s | "
+             "wheel saturated [s] | what the controller logged |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     healthy = [r for r in results if r["variant"] == "default"]
-    false = sum(bool(r["events"]) for r in healthy)
+    false = sum(bool(controller(r)) for r in healthy)
+    within, after_pulse = [], []
     for k in range(8):
         (r,) = [r for r in results if r["variant"] == f"fault {k}"]
-        found = [e for e in r["events"] if f"thruster {k} found failed" in e["event"]]
-        when = f"{found[0]['t']:.1f} ({found[0]['t'] - FAULT_AT:.1f})" if found else "—"
+        found = [e for e in controller(r) if f"thruster {k} found failed" in e["event"]]
+        first = r["first"][k]
         m = r["metrics"]
-        logged = "; ".join(f"{e['t']:.1f} s: {e['event']}" for e in r["events"]) or "nothing"
-        lines.append(f"| {k} | {when} | {100 * m['e_xy_paper_m']:.2f} | "
+        cells = ["—"] * 3
+        if found:
+            t = found[0]["t"]
+            cells = [f"{t:.1f}", f"{t - FAULT_AT:.1f}",
+                     f"{t - first:.1f}" if first is not None else "—"]
+            if t - FAULT_AT <= 2.0:
+                within.append(k)
+            if first is not None and t - first <= 2.0:
+                after_pulse.append(k)
+        logged = "; ".join(f"{e['t']:.1f} s: {e['event']}" for e in controller(r)) or "nothing"
+        lines.append(f"| {k} | {'—' if first is None else f'{first - FAULT_AT:.1f}'} | "
+                     f"{' | '.join(cells)} | {100 * m['e_xy_paper_m']:.2f} | "
                      f"{m['e_theta_deg']:.2f} | {m['firings_per_s']:.2f} | "
-                     f"{m['wheel_saturated_s']:.1f} | {logged} |")
-    lines.append("")
-    lines.append(f"Healthy runs of the default tracker in which a thruster was reported failed: "
-                 f"{false} of {len(healthy)} {mark(false == 0)}.")
+                     f"{m['wheel_saturated_s']:.1f} | {logged}{left(r)} |")
+    faults = [r for r in results if r["variant"].startswith("fault ")]
+    worst_exy = max(r["metrics"]["e_xy_paper_m"] for r in faults)
+    lines += ["", f"Healthy runs of the default tracker in which a thruster was reported failed: "
+                  f"{false} of {len(healthy)} {mark(false == 0)}.",
+              f"Found within 2 s of failing: thrusters {within or 'none'}; within 2 s of their "
+              f"first pulse after failing: thrusters {after_pulse or 'none'} of 8; e_|x,y| "
+              f"≤ 5 cm in every run (worst {100 * worst_exy:.2f} cm) {mark(worst_exy <= 0.05)}.",
+              "", f"| thruster stuck open at t = {FAULT_AT:g} s (semicircle, paper_hardware, "
+              "seed 0) | e_\\|x,y\\| [cm] | e_θ [°] | impulse [N s] | wheel saturated [s] | "
+              "what the controller logged |", "|---|---|---|---|---|---|"]
+    for k in range(8):
+        (r,) = [r for r in results if r["variant"] == f"stuck {k}"]
+        m = r["metrics"]
+        logged = "; ".join(f"{e['t']:.1f} s: {e['event']}" for e in controller(r)) or "nothing"
+        lines.append(f"| {k} | {100 * m['e_xy_paper_m']:.2f} | {m['e_theta_deg']:.2f} | "
+                     f"{m['impulse_Ns']:.0f} | {m['wheel_saturated_s']:.1f} | "
+                     f"{logged}{left(r)} |")
     return lines
 
 

@@ -60,8 +60,9 @@ class Flight:
 
 
 def test_the_fit_is_least_squares_off_the_lines():
-    """_pulse_fit's projected residual and each thruster's statistic against a direct
-    least-squares fit of e ≈ a + b s (each channel) with and without the thruster's g."""
+    """_pulse_fit's projected residual, and the joint estimate and statistic built on it,
+    against a direct weighted least-squares fit of e ≈ a + b s (each channel) − Σ δ_i g_i:
+    δ̂ the fit's, and s_i the rise of the residual sum of squares when thruster i leaves it."""
     rng = np.random.default_rng(5)
     n_s, n_k = 20, 22
     s = np.sort(rng.uniform(0.0, 2.0, n_s))
@@ -69,29 +70,36 @@ def test_the_fit_is_least_squares_off_the_lines():
     dk = rng.normal(0.0, 1e-3, (n_k, 3, N + 1))
     nu = rng.normal(0.0, 1e-2, (n_s, 3))
     variance = np.array([2e-5, 3e-5, 1e-4])
-    pe, pg, centred, v, info, cross = _pulse_fit(s, nu, tk, dk, H, variance)
+    pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, H, variance)
     share = np.clip((s[:, None] - tk[None, :]) / H, 0.0, 1.0)
     g = np.einsum("jk,kci->jci", share, dk)
     e = nu - g.sum(axis=2)
     basis = np.column_stack((np.ones(n_s), s))
-    rss0 = 0.0
     for c in range(3):
         fit = np.linalg.lstsq(basis, e[:, c], rcond=None)[0]
         np.testing.assert_allclose(pe[:, c], e[:, c] - basis @ fit, atol=1e-12)
-        rss0 += np.sum((e[:, c] - basis @ fit) ** 2) / variance[c]
     np.testing.assert_allclose(v, np.sum(pe**2, axis=0) / (n_s - 2), rtol=1e-12)
     np.testing.assert_allclose(centred, s - s.mean(), atol=1e-15)
-    for i in range(N):
-        # the drop in the weighted residual sum of squares when −δ g_i joins the lines
-        a = np.zeros((3 * n_s, 7))
+    np.testing.assert_allclose(gram, gram.T, rtol=0, atol=0)
+
+    def rss(columns):  # weighted residual sum of squares with the lines and these g_i
+        a = np.zeros((3 * n_s, 6 + len(columns)))
         for c in range(3):
             rows = slice(c * n_s, (c + 1) * n_s)
             a[rows, 2 * c] = 1.0 / math.sqrt(variance[c])
             a[rows, 2 * c + 1] = s / math.sqrt(variance[c])
-            a[rows, 6] = g[:, c, i] / math.sqrt(variance[c])
+            for k, i in enumerate(columns):
+                a[rows, 6 + k] = -g[:, c, i] / math.sqrt(variance[c])
         y = (e / np.sqrt(variance)).T.reshape(-1)
-        rss1 = np.sum((y - a @ np.linalg.lstsq(a, y, rcond=None)[0]) ** 2)
-        assert cross[i] ** 2 / info[i] == pytest.approx(rss0 - rss1, rel=1e-6)
+        sol = np.linalg.lstsq(a, y, rcond=None)[0]
+        return float(np.sum((y - a @ sol) ** 2)), sol[6:]
+
+    total, delta = rss(list(range(N)))
+    np.testing.assert_allclose(np.linalg.solve(gram, -cross), delta, rtol=1e-8)
+    cov = np.linalg.inv(gram)
+    for i in range(N):
+        without = rss([k for k in range(N) if k != i])[0]
+        assert delta[i] ** 2 / cov[i, i] == pytest.approx(without - total, rel=1e-6)
 
 
 @pytest.mark.parametrize("failed", range(N))
@@ -100,7 +108,7 @@ def test_a_failed_thruster_is_found_from_its_first_pulses(failed):
     pulse after that, as missing nearly all its thrust, and nothing is reported before.
     It is asked for as a tracker asks for the thruster it needs, a pulse every 0.4 s on
     average (the others now and then)."""
-    flight = Flight(seed=failed, duty=np.where(np.arange(N) == failed, 0.25, 0.05))
+    flight = Flight(seed=failed, duty=np.where(np.arange(N) == failed, 0.25, 0.02))
     test = PulseTest(P, H)
     first, found = None, None
     while flight.t < 40.0:
@@ -170,6 +178,36 @@ def test_a_wheel_at_its_speed_limit_stops_the_test():
         flight.step(test)
     test.test(usable)
     assert test.score.any()
+
+
+def test_the_encoder_takes_the_wheel_out():
+    """The wheel at its speed limit gives none of the torque it is asked for: with the
+    encoder's readings the test goes on (the body's share of the angular momentum does not
+    see the wheel) and finds nothing; a thruster failing then is still found."""
+    flight = Flight(seed=4, duty=np.where(np.arange(N) == 2, 0.25, 0.05))
+    test = PulseTest(P, H)
+    usable = np.ones(N, dtype=bool)
+    speed, limit = 0.0, P.wheel_speed_limit
+    found = None
+    while flight.t < 30.0:
+        if flight.t >= 20.0 - 1e-9:
+            flight.gives[2] = 0.0
+        on = flight.rng.random(N) < np.where(np.arange(N) == 2, 0.25, 0.05)
+        # the wheel held at its limit: asked for 1 N m, it gives nothing
+        test.command(flight.t, on, 1.0, flight.theta, wheel_speed=limit)
+        given = on * flight.gives
+        body = PUSH @ given
+        flight.v = flight.v + M_INV * world(flight.theta, body + flight.drift) * H
+        flight.t += H
+        test.wheel(flight.t, speed + flight.rng.normal(0.0, 0.1))
+        test.measure(flight.t, flight.v + flight.rng.normal(0.0, SIGMA))
+        hit = test.test(usable)
+        if flight.t < 20.0:
+            assert hit is None
+        elif hit is not None:
+            found = (flight.t, hit[0])
+            break
+    assert found is not None and found[1] == 2 and found[0] < 24.0
 
 
 def test_samples_without_a_velocity_leave_the_monitor_on_its_regression():

@@ -40,7 +40,7 @@ def _pulse_fit(
 
     Returns pe (N, 3), the unexplained velocity off the lines; pg (N, 3, n), each
     thruster's g off the lines; centred (N,), s − s̄ [s]; v (3,), the window's residual
-    variance; info (n,) ⟨g_i, P g_i⟩ and cross (n,) ⟨g_i, P e⟩, weighted by 1 / variance.
+    variance; gram (n, n) ⟨g_a, P g_b⟩ and cross (n,) ⟨g_a, P e⟩, weighted by 1 / variance.
     """
     n_s, n_k, m = s.size, tk.size, dk.shape[2]
     x = np.zeros((n_s, 3, m + 1))  # [:, :, 0] e, [:, :, 1 + i] g_i (the wheel's last)
@@ -71,13 +71,16 @@ def _pulse_fit(
     w = np.zeros(3)
     for c in range(3):
         w[c] = 1.0 / max(variance[c] if variance[c] > 0.0 else v[c], 1e-12)
-    info = np.zeros(m - 1)
+    gram = np.zeros((m - 1, m - 1))
     cross = np.zeros(m - 1)
-    for i in range(m - 1):
+    for a in range(m - 1):
         for c in range(3):
-            info[i] += w[c] * np.sum(pg[:, c, i] ** 2)
-            cross[i] += w[c] * np.sum(pg[:, c, i] * pe[:, c])
-    return pe, pg, centred, v, info, cross
+            cross[a] += w[c] * np.sum(pg[:, c, a] * pe[:, c])
+            for b in range(a, m - 1):
+                gram[a, b] += w[c] * np.sum(pg[:, c, a] * pg[:, c, b])
+        for b in range(a):
+            gram[a, b] = gram[b, a]
+    return pe, pg, centred, v, gram, cross
 
 
 class PulseTest:
@@ -96,21 +99,24 @@ class PulseTest:
 
     is, with every thruster healthy, a + b (s_j − s̄) + noise in each channel: the velocity
     before the window and a constant unexplained acceleration (the floor's push, the
-    disturbance observer's error). Thruster i giving only a fraction 1 − δ of its thrust adds
-    −δ g_ij, g_ij = Σ_k φ(s_j − t_k) on_ik Δ_ik: a step at each of its pulses, which a
-    straight line cannot take. With P the projection off the straight lines and the channels
-    weighted by their noise variance σ_c² (learnt from the windows' residuals), the
-    estimate and the likelihood-ratio statistic are
-
-        δ̂_i = −⟨g_i, P e⟩ / ⟨g_i, P g_i⟩,   s_i = ⟨g_i, P e⟩² / ⟨g_i, P g_i⟩
-
-    (χ² of one degree of freedom when thruster i is healthy). Thruster i is reported failed
-    when s_i > ``min_score``, δ̂_i is within ``deficit`` (a thruster cannot push backwards,
-    nor miss more than all its thrust), no sample is left more than ``outlier`` σ from that
-    fit (a measurement fault is not a thruster's), and no thruster stuck open from some
-    sample of the window on (a ramp of its push, its coefficient within ``deficit``)
-    explains the window as well: just after a valve sticks open, the thrusters fighting it
-    fire into a velocity that bends, which a missing pulse of theirs would also explain.
+    disturbance observer's error). Thruster i giving only a fraction 1 − δ_i of its thrust
+    adds −δ_i g_ij, g_ij = Σ_k φ(s_j − t_k) on_ik Δ_ik: a step at each of its pulses, which
+    a straight line cannot take. With P the projection off the straight lines and the
+    channels weighted by their noise variance σ_c² (learnt from the windows' residuals), the
+    δ of every thruster that fired in the window are estimated at once (least squares,
+    G δ̂ = −⟨g, P e⟩ with G_ab = ⟨g_a, P g_b⟩), so that a burst of pulses a few per cent
+    off their nominal thrust is not blamed on one of them, and each is tested by its
+    likelihood-ratio statistic s_i = δ̂_i² / (G⁻¹)_ii (χ² of one degree of freedom when
+    thruster i is healthy). With a wheel encoder (:meth:`wheel`) the heading rate is taken
+    as the body's share of the angular momentum, θ̇ + (I_w / I) ω_w, and the wheel's
+    commands drop out. Thruster i is reported failed when s_i > ``min_score``, δ̂_i is
+    within ``deficit`` (a thruster cannot push backwards, nor miss more than all its
+    thrust), no sample is left more than ``outlier`` σ from the fit (a measurement fault is
+    not a thruster's), without an encoder the wheel was not at its speed limit in the
+    window, and no thruster stuck open from some sample of the window on (a ramp of its
+    push, its coefficient within ``deficit``) explains the window as well: just after a
+    valve sticks open, the thrusters fighting it fire into a velocity that bends, which a
+    missing pulse of theirs would also explain.
 
     Parameters
     ----------
@@ -127,7 +133,7 @@ class PulseTest:
         platform: Platform,
         period_s: float,
         window_s: float = 2.0,
-        min_score: float = 30.0,
+        min_score: float = 24.0,
         deficit: tuple[float, float] = (0.5, 1.5),
         outlier: float = 6.0,
     ) -> None:
@@ -146,6 +152,7 @@ class PulseTest:
         self._variance: Array | None = None  # per channel [(m/s)², (m/s)², (rad/s)²]
         self._theta = 0.0  # the heading of the last command [rad]
         self._speed_limit = float(platform.wheel_speed_limit)
+        self._wheel_ratio = float(platform.wheel_inertia / platform.inertia)  # I_w / I
         self._held_until = -math.inf  # the end of the last command the wheel may not have given
         self.restart()
 
@@ -153,6 +160,7 @@ class PulseTest:
         """Forget the commands and measurements seen (the noise variances stay)."""
         self._commands: deque[tuple[float, Array]] = deque()  # (t_k, Δ (3, n + 1))
         self._samples: deque[tuple[float, Array]] = deque()  # (s_j, ν_j (3,))
+        self._wheel: deque[tuple[float, float]] = deque()  # (stamp, ω_w) of the encoder
         self.estimate = np.zeros(self.n)
         """δ̂ of each thruster in the last window [-] (0 where not tested)."""
         self.score = np.zeros(self.n)
@@ -176,6 +184,18 @@ class PulseTest:
         world[2] = push[2]
         self._commands.append((float(t), world * (self._inv * self.h)[:, None]))
         self._theta = float(theta)
+
+    def wheel(self, stamp: float, speed: float) -> None:
+        """A measured wheel speed [rad/s] (the encoder's) taken at ``stamp`` [s]. With them
+        the heading rate is tested as the body's share of the angular momentum,
+        θ̇ + (I_w / I) ω_w, which only the thrusters and the floor change: the wheel's torque,
+        its motor's lag, its friction and its speed limit drop out. A non-finite speed is
+        left out."""
+        if not math.isfinite(speed) or (self._wheel and stamp <= self._wheel[-1][0]):
+            return
+        self._wheel.append((float(stamp), float(speed)))
+        while len(self._wheel) > 2 and self._wheel[1][0] < stamp - self.window_s - 2 * self.h:
+            self._wheel.popleft()
 
     def measure(self, stamp: float, velocity: Array) -> None:
         """A measured velocity (ẋ, ẏ, θ̇) [m/s, m/s, rad/s], world frame, taken at ``stamp``
@@ -205,32 +225,49 @@ class PulseTest:
         the one found failed (the highest s_i), or None."""
         self.estimate[:] = 0.0
         self.score[:] = 0.0
-        if not self.ready or not self._commands or self._held_until > self._samples[0][0]:
+        if not self.ready or not self._commands:
             return None
         s = np.array([x[0] for x in self._samples])
         nu = np.array([x[1] for x in self._samples])  # (N, 3)
         tk = np.array([c[0] for c in self._commands])
         dk = np.array([c[1] for c in self._commands])  # (K, 3, n + 1)
+        if len(self._wheel) >= 2 and self._wheel[0][0] <= s[0]:
+            # the body's share of the angular momentum, at the samples the encoder covers
+            ws = np.array([x[0] for x in self._wheel])
+            keep = s <= ws[-1]
+            if keep.sum() < 4:
+                return None
+            s, nu = s[keep], nu[keep]
+            nu[:, 2] += self._wheel_ratio * np.interp(s, ws, [x[1] for x in self._wheel])
+            dk[:, :, self.n] = 0.0
+        elif self._held_until > s[0]:
+            return None
         prior = self._variance if self._variance is not None else np.zeros(3)
-        pe, pg, centred, v, info, cross = _pulse_fit(s, nu, tk, dk, self.h, prior)
+        pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, self.h, prior)
         if self._variance is None:
             self._variance = np.maximum(v, 1e-12)
-        seen = np.asarray(usable, dtype=bool) & (info > 1e-12)
-        self.estimate[seen] = -cross[seen] / info[seen]
-        self.score[seen] = cross[seen] ** 2 / info[seen]
-        lo, hi = self.deficit_range
-        candidates = np.flatnonzero(seen & (self.estimate > lo) & (self.estimate < hi)
-                                    & (self.score > self.min_score))
+        active = np.flatnonzero(np.asarray(usable, dtype=bool) & (np.diag(gram) > 1e-12))
         found = None
-        w = 1.0 / self._variance
-        for i in candidates[np.argsort(-self.score[candidates])]:
-            fit = pe + self.estimate[i] * pg[:, :, i]
-            if np.max(np.abs(fit) * np.sqrt(w)) > self.outlier:
-                continue
-            if self._stuck_score(centred, pe, w) >= self.score[i]:
-                break  # a valve stuck open explains the window as well: not a failure
-            found = (int(i), float(self.estimate[i]))
-            break
+        if active.size:
+            # every thruster fired in the window at once: a burst of pulses whose thrusts are
+            # a few per cent off is not blamed on one of them
+            sub = gram[np.ix_(active, active)]
+            cov = np.linalg.pinv(sub, hermitian=True)
+            delta = -cov @ cross[active]
+            var = np.maximum(np.diag(cov), 1e-300)
+            self.estimate[active] = delta
+            self.score[active] = delta**2 / var
+            lo, hi = self.deficit_range
+            candidates = active[(delta > lo) & (delta < hi)
+                                & (self.score[active] > self.min_score)]
+            if candidates.size:
+                w = 1.0 / self._variance
+                fit = pe + np.tensordot(pg[:, :, active], delta, axes=([2], [0]))
+                i = int(candidates[np.argmax(self.score[candidates])])
+                if (np.max(np.abs(fit) * np.sqrt(w)) <= self.outlier
+                        and self._stuck_score(centred, pe, w) < self.score[i]):
+                    # (a valve stuck open that explains the window as well: no failure)
+                    found = (i, float(self.estimate[i]))
         if found is None:  # a window without a fault teaches the noise (an outlier, or a
             # transient the lines cannot take, at most 4 times what it knew)
             self._variance = 0.98 * self._variance + 0.02 * np.clip(
@@ -359,6 +396,10 @@ class ThrusterMonitor:
                 wheel_speed: float = 0.0) -> None:
         """The command sent at ``t`` (see :meth:`PulseTest.command`)."""
         self.pulses.command(t, on, tau, theta, wheel_speed)
+
+    def wheel(self, stamp: float, speed: float) -> None:
+        """A measured wheel speed (see :meth:`PulseTest.wheel`)."""
+        self.pulses.wheel(stamp, speed)
 
     def measure(self, stamp: float, velocity: Array) -> None:
         """A measured velocity (see :meth:`PulseTest.measure`)."""

@@ -238,7 +238,8 @@ class ControllerNode(EventSource, Node):
 
     Inputs: ``estimate`` (``/observer/estimate``), ``trajectory`` (``/planner/trajectory``),
     and the commands the modulator sent (``thrusters``, ``wheel``: ``/cmd/*``, optional), and
-    the motion capture (``mocap``, ``/mocap/pose``, optional).
+    the motion capture and the wheel encoder (``mocap``, ``/mocap/pose``; ``encoder``,
+    ``/wheel/encoder``; optional).
     Outputs: ``request`` (``/controller/request``) and the ``reference`` being tracked
     (``/controller/reference``).
 
@@ -251,6 +252,8 @@ class ControllerNode(EventSource, Node):
     - ``measured(stamp, velocity)``: each new motion-capture sample's velocity (ẋ, ẏ, θ̇),
       world frame, taken at ``stamp`` [s] (``mocap``, ``/mocap/pose``, optional; NaN where
       the capture gives only the pose), e.g. for the tracker's fault monitor;
+    - ``measured_wheel(stamp, speed)``: each new wheel-encoder reading [rad/s] taken at
+      ``stamp`` [s] (``encoder``, ``/wheel/encoder``, optional);
     - ``handover(previous)``: a controller built for a new trajectory is given the one it
       replaces, to carry over what it has learnt (a disturbance estimate, …);
     - ``warm_up()``: called on the controller built in :meth:`warm_up`, before a real-time
@@ -272,6 +275,7 @@ class ControllerNode(EventSource, Node):
         "thrusters": Port(topics.CMD_THRUSTERS, ThrusterCommand, optional=True),
         "wheel": Port(topics.CMD_WHEEL, WheelCommand, optional=True),
         "mocap": Port(topics.MOCAP_POSE, MocapPose, optional=True),
+        "encoder": Port(topics.WHEEL_ENCODER, WheelEncoder, optional=True),
     }
     outputs = {
         "request": Port(topics.CONTROLLER_REQUEST, ControlRequest),
@@ -305,6 +309,7 @@ class ControllerNode(EventSource, Node):
         self.trajectory: Trajectory | None = None
         self._cmd: ThrusterCommand | None = None
         self._pose: MocapPose | None = None
+        self._enc: WheelEncoder | None = None
         self._usable: NDArray[np.bool_] | None = None
         self.reset_events()
         return {}
@@ -331,6 +336,12 @@ class ControllerNode(EventSource, Node):
                 wheel = inputs.get("wheel")
                 tau = float(wheel.torque) if isinstance(wheel, WheelCommand) else 0.0
                 sent(cmd.stamp_ns / NS_PER_S, np.asarray(cmd.on, dtype=bool), tau)
+        enc = inputs.get("encoder")
+        if isinstance(enc, WheelEncoder) and enc is not self._enc and enc.stamp_ns <= t_ns:
+            self._enc = enc
+            wheel = getattr(self.controller, "measured_wheel", None)
+            if callable(wheel):
+                wheel(enc.stamp_ns / NS_PER_S, float(enc.speed))
         pose = inputs.get("mocap")
         if isinstance(pose, MocapPose) and pose is not self._pose and pose.stamp_ns <= t_ns:
             self._pose = pose

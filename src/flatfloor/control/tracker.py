@@ -292,6 +292,12 @@ class Tracker:
         if self.monitor is not None:
             self.monitor.measure(stamp, velocity)
 
+    def measured_wheel(self, stamp: float, speed: float) -> None:
+        """A measured wheel speed [rad/s] taken at ``stamp`` [s] (the encoder's, fed by the
+        controller node), for the fault monitor."""
+        if self.monitor is not None:
+            self.monitor.wheel(stamp, speed)
+
     def step(self, t: float, x_hat: ArrayLike) -> Array:
         """The relaxed-model control to hold over [t, t + h).
 
