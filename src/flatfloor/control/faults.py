@@ -18,7 +18,6 @@ Two tests run side by side each controller period:
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numba
 import numpy as np
@@ -81,6 +80,77 @@ def _pulse_fit(
         for b in range(a):
             gram[a, b] = gram[b, a]
     return pe, pg, centred, v, gram, cross
+
+
+@numba.njit(cache=True)
+def _joint_deficits(gram: Array, cross: Array, usable: NDArray[np.bool_]
+                    ) -> tuple[Array, Array]:
+    """δ̂ and s_i of :class:`PulseTest` for the ``usable`` thrusters with a column in the
+    window (zero elsewhere): the least squares of G δ = −c on them at once, s_i =
+    δ̂_i² / (G⁻¹)_ii; ``gram`` (n, n), ``cross`` (n,), ``usable`` (n,)."""
+    n = cross.size
+    delta = np.zeros(n)
+    score = np.zeros(n)
+    active = np.array([i for i in range(n) if usable[i] and gram[i, i] > 1e-12])
+    if active.size == 0:
+        return delta, score
+    sub = np.empty((active.size, active.size))
+    rhs = np.empty(active.size)
+    for a in range(active.size):
+        rhs[a] = cross[active[a]]
+        for b in range(active.size):
+            sub[a, b] = gram[active[a], active[b]]
+    cov = np.linalg.pinv(sub)
+    d = -cov @ rhs
+    for a in range(active.size):
+        delta[active[a]] = d[a]
+        score[active[a]] = d[a] ** 2 / max(cov[a, a], 1e-300)
+    return delta, score
+
+
+@numba.njit(cache=True)
+def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: Array,
+                 usable: NDArray[np.bool_]) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """:func:`_pulse_fit` then :func:`_joint_deficits`: pe, pg, centred, v, δ̂, s."""
+    pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, h, variance)
+    delta, score = _joint_deficits(gram, cross, usable)
+    return pe, pg, centred, v, delta, score
+
+
+class _Rows:
+    """The last rows of a time-stamped series, kept in one array (views, no copies): a
+    bounded FIFO of (stamp, row of ``shape``)."""
+
+    def __init__(self, shape: tuple[int, ...], capacity: int = 256) -> None:
+        self.t = np.empty(capacity)
+        self.rows = np.empty((capacity, *shape))
+        self.start = self.end = 0
+
+    def __len__(self) -> int:
+        return self.end - self.start
+
+    def append(self, t: float, row: Array | float) -> None:
+        if self.end == len(self.t):  # full: the live rows back to the front
+            n = len(self)
+            self.t[:n] = self.t[self.start:self.end]
+            self.rows[:n] = self.rows[self.start:self.end]
+            self.start, self.end = 0, n
+        self.t[self.end] = t
+        self.rows[self.end] = row
+        self.end += 1
+
+    def drop_before(self, t: float, keep: int = 0) -> None:
+        """Drop the rows stamped before ``t``, keeping at least ``keep``."""
+        i = self.start + int(np.searchsorted(self.t[self.start:self.end], t))
+        self.start = max(self.start, min(i, self.end - keep))
+
+    @property
+    def times(self) -> Array:
+        return self.t[self.start:self.end]
+
+    @property
+    def values(self) -> Array:
+        return self.rows[self.start:self.end]
 
 
 class PulseTest:
@@ -158,9 +228,9 @@ class PulseTest:
 
     def restart(self) -> None:
         """Forget the commands and measurements seen (the noise variances stay)."""
-        self._commands: deque[tuple[float, Array]] = deque()  # (t_k, Δ (3, n + 1))
-        self._samples: deque[tuple[float, Array]] = deque()  # (s_j, ν_j (3,))
-        self._wheel: deque[tuple[float, float]] = deque()  # (stamp, ω_w) of the encoder
+        self._commands = _Rows((3, self.n + 1))  # t_k, Δ_k
+        self._samples = _Rows((3,))  # s_j, ν_j
+        self._wheel = _Rows(())  # the encoder's stamps and ω_w
         self.estimate = np.zeros(self.n)
         """δ̂ of each thruster in the last window [-] (0 where not tested)."""
         self.score = np.zeros(self.n)
@@ -182,7 +252,7 @@ class PulseTest:
         world[0] = c * push[0] - s * push[1]
         world[1] = s * push[0] + c * push[1]
         world[2] = push[2]
-        self._commands.append((float(t), world * (self._inv * self.h)[:, None]))
+        self._commands.append(float(t), world * (self._inv * self.h)[:, None])
         self._theta = float(theta)
 
     def wheel(self, stamp: float, speed: float) -> None:
@@ -191,11 +261,10 @@ class PulseTest:
         θ̇ + (I_w / I) ω_w, which only the thrusters and the floor change: the wheel's torque,
         its motor's lag, its friction and its speed limit drop out. A non-finite speed is
         left out."""
-        if not math.isfinite(speed) or (self._wheel and stamp <= self._wheel[-1][0]):
+        if not math.isfinite(speed) or (len(self._wheel) and stamp <= self._wheel.times[-1]):
             return
-        self._wheel.append((float(stamp), float(speed)))
-        while len(self._wheel) > 2 and self._wheel[1][0] < stamp - self.window_s - 2 * self.h:
-            self._wheel.popleft()
+        self._wheel.append(float(stamp), float(speed))
+        self._wheel.drop_before(stamp - self.window_s - 2 * self.h, keep=2)
 
     def measure(self, stamp: float, velocity: Array) -> None:
         """A measured velocity (ẋ, ẏ, θ̇) [m/s, m/s, rad/s], world frame, taken at ``stamp``
@@ -203,21 +272,22 @@ class PulseTest:
         v = np.asarray(velocity, dtype=float).reshape(3)
         if not np.all(np.isfinite(v)):
             return
-        if self._samples and stamp <= self._samples[-1][0]:
+        if len(self._samples) and stamp <= self._samples.times[-1]:
             return
-        self._samples.append((float(stamp), v.copy()))
-        while self._samples and self._samples[0][0] < stamp - self.window_s + 1e-9:
-            self._samples.popleft()
+        self._samples.append(float(stamp), v)
+        self._samples.drop_before(stamp - self.window_s + 1e-9)
         # commands that ended before the window's first sample give it all their impulse
-        first = self._samples[0][0]
-        while len(self._commands) > 1 and self._commands[1][0] + self.h <= first - self.h:
-            self._commands.popleft()
+        # (the one before them stays: a constant the lines take)
+        first = self._samples.times[0]
+        times = self._commands.times
+        drop = int(np.searchsorted(times, first - 2 * self.h, side="right"))
+        self._commands.start += max(0, min(drop - 1, len(self._commands) - 1))
 
     @property
     def ready(self) -> bool:
         """Whether a full window of measured velocities is there."""
         n = len(self._samples)
-        return n >= 4 and self._samples[-1][0] - self._samples[0][0] >= (
+        return n >= 4 and self._samples.times[-1] - self._samples.times[0] >= (
             self.window_s - 1.5 * self.h)
 
     def test(self, usable: Array) -> tuple[int, float] | None:
@@ -225,49 +295,43 @@ class PulseTest:
         the one found failed (the highest s_i), or None."""
         self.estimate[:] = 0.0
         self.score[:] = 0.0
-        if not self.ready or not self._commands:
+        if not self.ready or not len(self._commands):
             return None
-        s = np.array([x[0] for x in self._samples])
-        nu = np.array([x[1] for x in self._samples])  # (N, 3)
-        tk = np.array([c[0] for c in self._commands])
-        dk = np.array([c[1] for c in self._commands])  # (K, 3, n + 1)
-        if len(self._wheel) >= 2 and self._wheel[0][0] <= s[0]:
+        s = self._samples.times
+        nu = self._samples.values.copy()  # (N, 3)
+        tk = self._commands.times
+        dk = self._commands.values  # (K, 3, n + 1)
+        if len(self._wheel) >= 2 and self._wheel.times[0] <= s[0]:
             # the body's share of the angular momentum, at the samples the encoder covers
-            ws = np.array([x[0] for x in self._wheel])
+            ws = self._wheel.times
             keep = s <= ws[-1]
             if keep.sum() < 4:
                 return None
             s, nu = s[keep], nu[keep]
-            nu[:, 2] += self._wheel_ratio * np.interp(s, ws, [x[1] for x in self._wheel])
+            nu[:, 2] += self._wheel_ratio * np.interp(s, ws, self._wheel.values)
+            dk = dk.copy()
             dk[:, :, self.n] = 0.0
         elif self._held_until > s[0]:
             return None
         prior = self._variance if self._variance is not None else np.zeros(3)
-        pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, self.h, prior)
+        # every thruster that fired in the window at once: a burst of pulses whose thrusts
+        # are a few per cent off is not blamed on one of them
+        pe, pg, centred, v, delta, score = _window_test(
+            s, nu, tk, dk, self.h, prior, np.asarray(usable, dtype=np.bool_))
         if self._variance is None:
             self._variance = np.maximum(v, 1e-12)
-        active = np.flatnonzero(np.asarray(usable, dtype=bool) & (np.diag(gram) > 1e-12))
+        self.estimate[:], self.score[:] = delta, score
         found = None
-        if active.size:
-            # every thruster fired in the window at once: a burst of pulses whose thrusts are
-            # a few per cent off is not blamed on one of them
-            sub = gram[np.ix_(active, active)]
-            cov = np.linalg.pinv(sub, hermitian=True)
-            delta = -cov @ cross[active]
-            var = np.maximum(np.diag(cov), 1e-300)
-            self.estimate[active] = delta
-            self.score[active] = delta**2 / var
-            lo, hi = self.deficit_range
-            candidates = active[(delta > lo) & (delta < hi)
-                                & (self.score[active] > self.min_score)]
-            if candidates.size:
-                w = 1.0 / self._variance
-                fit = pe + np.tensordot(pg[:, :, active], delta, axes=([2], [0]))
-                i = int(candidates[np.argmax(self.score[candidates])])
-                if (np.max(np.abs(fit) * np.sqrt(w)) <= self.outlier
-                        and self._stuck_score(centred, pe, w) < self.score[i]):
-                    # (a valve stuck open that explains the window as well: no failure)
-                    found = (i, float(self.estimate[i]))
+        lo, hi = self.deficit_range
+        candidates = np.flatnonzero((delta > lo) & (delta < hi) & (score > self.min_score))
+        if candidates.size:
+            w = 1.0 / self._variance
+            fit = pe + np.tensordot(pg, delta, axes=([2], [0]))
+            i = int(candidates[np.argmax(score[candidates])])
+            if (np.max(np.abs(fit) * np.sqrt(w)) <= self.outlier
+                    and self._stuck_score(centred, pe, w) < score[i]):
+                # (a valve stuck open that explains the window as well: no failure)
+                found = (i, float(delta[i]))
         if found is None:  # a window without a fault teaches the noise (an outlier, or a
             # transient the lines cannot take, at most 4 times what it knew)
             self._variance = 0.98 * self._variance + 0.02 * np.clip(
