@@ -119,7 +119,8 @@ def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: 
 
 class _Rows:
     """The last rows of a time-stamped series, kept in one array (views, no copies): a
-    bounded FIFO of (stamp, row of ``shape``)."""
+    bounded FIFO of (stamp, row of ``shape``) that forgets its oldest half when it is full
+    (a window never holds that many)."""
 
     def __init__(self, shape: tuple[int, ...], capacity: int = 256) -> None:
         self.t = np.empty(capacity)
@@ -130,7 +131,8 @@ class _Rows:
         return self.end - self.start
 
     def append(self, t: float, row: Array | float) -> None:
-        if self.end == len(self.t):  # full: the live rows back to the front
+        if self.end == len(self.t):  # full: the live rows (at most half) back to the front
+            self.start = max(self.start, self.end - len(self.t) // 2)
             n = len(self)
             self.t[:n] = self.t[self.start:self.end]
             self.rows[:n] = self.rows[self.start:self.end]
