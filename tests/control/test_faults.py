@@ -245,3 +245,24 @@ def test_closed_loop_failure_found_within_two_seconds(tmp_path):
     assert 30.0 < found[0]["t"] <= 32.0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["e_xy_paper_m"] <= 0.05
+
+
+@settings(max_examples=20, deadline=None)
+@given(n=st.integers(1, 900), cut=st.floats(0.0, 1000.0))
+def test_the_window_buffer_keeps_the_newest_rows(n, cut):
+    """_Rows: after n appends (past its capacity, it forgets the oldest half) and a drop,
+    it holds exactly the newest rows stamped at or after the cut, in order, with their
+    values."""
+    from flatfloor.control.faults import _Rows
+
+    rows = _Rows((2,), capacity=64)
+    for k in range(n):
+        rows.append(float(k), np.array([k, -k]))
+    rows.drop_before(cut)
+    kept = rows.times
+    assert np.all(np.diff(kept) > 0)
+    assert len(kept) == 0 or kept[0] >= min(cut, kept[-1])
+    assert len(kept) == 0 or kept[-1] == n - 1
+    assert len(kept) <= 64 and (len(kept) > 0 or cut > n - 1)
+    np.testing.assert_array_equal(rows.values[:, 0], kept)
+    np.testing.assert_array_equal(rows.values[:, 1], -kept)
