@@ -30,12 +30,13 @@ Array = NDArray[np.float64]
 
 @numba.njit(cache=True)
 def _pulse_fit(
-    s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: Array
+    s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: Array,
+    wheel: bool = True,
 ) -> tuple[Array, Array, Array, Array, Array, Array]:
     """The window's fit of :class:`PulseTest`: samples at ``s`` (N,) [s] of the velocity
     ``nu`` (N, 3), commands at ``tk`` (K,) [s] with their velocity changes ``dk``
-    (K, 3, n + 1) (the wheel's last), period ``h`` [s], the channels' noise ``variance``
-    (3,) (zeros: the window's own).
+    (K, 3, n + 1) (the wheel's last; left out of e without ``wheel``), period ``h`` [s],
+    the channels' noise ``variance`` (3,) (zeros: the window's own).
 
     Returns pe (N, 3), the unexplained velocity off the lines; pg (N, 3, n), each
     thruster's g off the lines; centred (N,), s − s̄ [s]; v (3,), the window's residual
@@ -53,30 +54,57 @@ def _pulse_fit(
                 for i in range(m):
                     x[j, c, 1 + i] += share * dk[k, c, i]
         for c in range(3):
-            x[j, c, 0] = nu[j, c] - np.sum(x[j, c, 1:])
-    centred = s - np.mean(s)
-    cc = np.sum(centred**2)
-    for c in range(3):
+            total = 0.0
+            for i in range(m if wheel else m - 1):
+                total += x[j, c, 1 + i]
+            x[j, c, 0] = nu[j, c] - total
+    mean_s = 0.0
+    for j in range(n_s):
+        mean_s += s[j]
+    mean_s /= n_s
+    centred = np.empty(n_s)
+    cc = 0.0
+    for j in range(n_s):
+        centred[j] = s[j] - mean_s
+        cc += centred[j] * centred[j]
+    for c in range(3):  # each column off its line a + b (s − s̄)
         for i in range(m + 1):
-            col = x[:, c, i]
-            col -= np.mean(col)
-            col -= centred * (np.sum(centred * col) / cc)
-            x[:, c, i] = col
-    pe = x[:, :, 0].copy()
-    pg = x[:, :, 1:m].copy()
+            mean = 0.0
+            slope = 0.0
+            for j in range(n_s):
+                mean += x[j, c, i]
+                slope += centred[j] * x[j, c, i]
+            mean /= n_s
+            slope /= cc
+            for j in range(n_s):
+                x[j, c, i] -= mean + slope * centred[j]
+    pe = np.empty((n_s, 3))
+    pg = np.empty((n_s, 3, m - 1))
+    for j in range(n_s):
+        for c in range(3):
+            pe[j, c] = x[j, c, 0]
+            for i in range(m - 1):
+                pg[j, c, i] = x[j, c, 1 + i]
     v = np.zeros(3)
     for c in range(3):
-        v[c] = np.sum(pe[:, c] ** 2) / (n_s - 2)
+        for j in range(n_s):
+            v[c] += pe[j, c] * pe[j, c]
+        v[c] /= n_s - 2
     w = np.zeros(3)
     for c in range(3):
         w[c] = 1.0 / max(variance[c] if variance[c] > 0.0 else v[c], 1e-12)
     gram = np.zeros((m - 1, m - 1))
     cross = np.zeros(m - 1)
-    for a in range(m - 1):
+    for j in range(n_s):
         for c in range(3):
-            cross[a] += w[c] * np.sum(pg[:, c, a] * pe[:, c])
-            for b in range(a, m - 1):
-                gram[a, b] += w[c] * np.sum(pg[:, c, a] * pg[:, c, b])
+            for a in range(m - 1):
+                ga = w[c] * pg[j, c, a]
+                if ga == 0.0:
+                    continue
+                cross[a] += ga * pe[j, c]
+                for b in range(a, m - 1):
+                    gram[a, b] += ga * pg[j, c, b]
+    for a in range(m - 1):
         for b in range(a):
             gram[a, b] = gram[b, a]
     return pe, pg, centred, v, gram, cross
@@ -110,11 +138,33 @@ def _joint_deficits(gram: Array, cross: Array, usable: NDArray[np.bool_]
 
 @numba.njit(cache=True)
 def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: Array,
-                 usable: NDArray[np.bool_]) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """:func:`_pulse_fit` then :func:`_joint_deficits`: pe, pg, centred, v, δ̂, s."""
-    pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, h, variance)
+                 usable: NDArray[np.bool_], low: float, high: float, min_score: float,
+                 ws: Array, wv: Array, ratio: float
+                 ) -> tuple[Array, Array, Array, Array, Array, Array, int]:
+    """:func:`_pulse_fit` then :func:`_joint_deficits`: pe, pg, centred, v, δ̂, s, and the
+    thruster of the highest s among those with δ̂ in (``low``, ``high``) and s above
+    ``min_score`` (−1: none; −2: too few samples the encoder covers). With two or more
+    encoder readings (``ws`` [s], ``wv`` [rad/s]) the heading rate is θ̇ + ``ratio`` ω_w
+    at the samples they cover, and the wheel's commands are left out."""
+    wheel = ws.size < 2
+    if not wheel:
+        n_use = 0
+        while n_use < s.size and s[n_use] <= ws[-1]:
+            n_use += 1
+        if n_use < 4:
+            return (np.zeros((0, 3)), np.zeros((0, 3, usable.size)), np.zeros(0),
+                    np.zeros(3), np.zeros(usable.size), np.zeros(usable.size), -2)
+        s = s[:n_use]
+        nu = nu[:n_use].copy()
+        nu[:, 2] += ratio * np.interp(s, ws, wv)
+    pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, h, variance, wheel)
     delta, score = _joint_deficits(gram, cross, usable)
-    return pe, pg, centred, v, delta, score
+    best = -1
+    for i in range(delta.size):
+        if low < delta[i] < high and score[i] > min_score and (
+                best < 0 or score[i] > score[best]):
+            best = i
+    return pe, pg, centred, v, delta, score, best
 
 
 class _Rows:
@@ -225,6 +275,8 @@ class PulseTest:
         self._theta = 0.0  # the heading of the last command [rad]
         self._speed_limit = float(platform.wheel_speed_limit)
         self._wheel_ratio = float(platform.wheel_inertia / platform.inertia)  # I_w / I
+        self._no_wheel = np.zeros(0)
+        self._no_variance = np.zeros(3)
         self._held_until = -math.inf  # the end of the last command the wheel may not have given
         self.restart()
 
@@ -300,40 +352,33 @@ class PulseTest:
         if not self.ready or not len(self._commands):
             return None
         s = self._samples.times
-        nu = self._samples.values.copy()  # (N, 3)
-        tk = self._commands.times
-        dk = self._commands.values  # (K, 3, n + 1)
-        if len(self._wheel) >= 2 and self._wheel.times[0] <= s[0]:
-            # the body's share of the angular momentum, at the samples the encoder covers
-            ws = self._wheel.times
-            keep = s <= ws[-1]
-            if keep.sum() < 4:
+        ws, wv = self._wheel.times, self._wheel.values
+        if len(ws) < 2 or ws[0] > s[0]:  # no encoder over the window: the wheel commanded
+            ws = wv = self._no_wheel
+            if self._held_until > s[0]:
                 return None
-            s, nu = s[keep], nu[keep]
-            nu[:, 2] += self._wheel_ratio * np.interp(s, ws, self._wheel.values)
-            dk = dk.copy()
-            dk[:, :, self.n] = 0.0
-        elif self._held_until > s[0]:
-            return None
-        prior = self._variance if self._variance is not None else np.zeros(3)
+        prior = self._variance if self._variance is not None else self._no_variance
         # every thruster that fired in the window at once: a burst of pulses whose thrusts
-        # are a few per cent off is not blamed on one of them
-        pe, pg, centred, v, delta, score = _window_test(
-            s, nu, tk, dk, self.h, prior, np.asarray(usable, dtype=np.bool_))
+        # are a few per cent off is not blamed on one of them; with the encoder, the body's
+        # share of the angular momentum at the samples it covers
+        lo, hi = self.deficit_range
+        pe, pg, centred, v, delta, score, best = _window_test(
+            s, self._samples.values, self._commands.times, self._commands.values, self.h,
+            prior, np.asarray(usable, dtype=np.bool_), lo, hi, self.min_score, ws, wv,
+            self._wheel_ratio)
+        if best == -2:
+            return None
         if self._variance is None:
             self._variance = np.maximum(v, 1e-12)
-        self.estimate[:], self.score[:] = delta, score
+        self.estimate, self.score = delta, score
         found = None
-        lo, hi = self.deficit_range
-        candidates = np.flatnonzero((delta > lo) & (delta < hi) & (score > self.min_score))
-        if candidates.size:
+        if best >= 0:
             w = 1.0 / self._variance
             fit = pe + np.tensordot(pg, delta, axes=([2], [0]))
-            i = int(candidates[np.argmax(score[candidates])])
             if (np.max(np.abs(fit) * np.sqrt(w)) <= self.outlier
-                    and self._stuck_score(centred, pe, w) < score[i]):
+                    and self._stuck_score(centred, pe, w) < score[best]):
                 # (a valve stuck open that explains the window as well: no failure)
-                found = (i, float(delta[i]))
+                found = (int(best), float(delta[best]))
         if found is None:  # a window without a fault teaches the noise (an outlier, or a
             # transient the lines cannot take, at most 4 times what it knew)
             self._variance = 0.98 * self._variance + 0.02 * np.clip(
