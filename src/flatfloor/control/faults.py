@@ -167,6 +167,26 @@ def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: 
     return pe, pg, centred, v, delta, score, best
 
 
+@numba.njit(cache=True)
+def _increments(push: Array, inv_h: Array, on: NDArray[np.bool_], tau: float,
+                theta: float) -> Array:
+    """Δ of one command (see :class:`PulseTest`), shape (3, n + 1): each open thruster's
+    and the wheel's change of (ẋ, ẏ, θ̇) over a period; ``push`` (3, n + 1) the body
+    wrenches (the wheel's per N m last), ``inv_h`` (3,) h / (m, m, I)."""
+    m = push.shape[1]
+    c, s = math.cos(theta), math.sin(theta)
+    out = np.zeros((3, m))
+    for i in range(m):
+        k = tau if i == m - 1 else (1.0 if on[i] else 0.0)
+        if k == 0.0:
+            continue
+        fx, fy = k * push[0, i], k * push[1, i]
+        out[0, i] = (c * fx - s * fy) * inv_h[0]
+        out[1, i] = (s * fx + c * fy) * inv_h[1]
+        out[2, i] = k * push[2, i] * inv_h[2]
+    return out
+
+
 class _Rows:
     """The last rows of a time-stamped series, kept in one array (views, no copies): a
     bounded FIFO of (stamp, row of ``shape``) that forgets its oldest half when it is full
@@ -300,13 +320,9 @@ class PulseTest:
         held = abs(wheel_speed) >= 0.95 * self._speed_limit and tau * wheel_speed > 0.0
         if held:
             self._held_until = float(t) + self.h
-        c, s = math.cos(theta), math.sin(theta)
-        push = self._push * np.concatenate((np.asarray(on, dtype=float), [float(tau)]))
-        world = np.empty_like(push)
-        world[0] = c * push[0] - s * push[1]
-        world[1] = s * push[0] + c * push[1]
-        world[2] = push[2]
-        self._commands.append(float(t), world * (self._inv * self.h)[:, None])
+        self._commands.append(float(t), _increments(
+            self._push, self._inv * self.h, np.asarray(on, dtype=np.bool_), float(tau),
+            float(theta)))
         self._theta = float(theta)
 
     def wheel(self, stamp: float, speed: float) -> None:
@@ -324,7 +340,7 @@ class PulseTest:
         """A measured velocity (ẋ, ẏ, θ̇) [m/s, m/s, rad/s], world frame, taken at ``stamp``
         [s]; a sample with a non-finite component is left out."""
         v = np.asarray(velocity, dtype=float).reshape(3)
-        if not np.all(np.isfinite(v)):
+        if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
             return
         if len(self._samples) and stamp <= self._samples.times[-1]:
             return
