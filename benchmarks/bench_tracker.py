@@ -229,6 +229,10 @@ def fault_table(results: list[dict[str, Any]]) -> list[str]:
              "|---|---|---|---|---|---|---|---|---|---|"]
     healthy = [r for r in results if r["variant"] == "default"]
     false = sum(bool(controller(r)) for r in healthy)
+    others = [r for r in results if r["variant"] in VARIANTS and r["variant"] not in (
+        "default", "paper_tracker", "previous default (TVLQR, per-thruster Σ∆)")
+        and "fault_detection" not in " ".join(r["overrides"])]
+    false_others = [r for r in others if controller(r)]
     within, after_pulse = [], []
     for k in range(8):
         (r,) = [r for r in results if r["variant"] == f"fault {k}"]
@@ -252,7 +256,12 @@ def fault_table(results: list[dict[str, Any]]) -> list[str]:
     faults = [r for r in results if r["variant"].startswith("fault ")]
     worst_exy = max(r["metrics"]["e_xy_paper_m"] for r in faults)
     lines += ["", f"Healthy runs of the default tracker in which a thruster was reported failed: "
-                  f"{false} of {len(healthy)} {mark(false == 0)}.",
+                  f"{false} of {len(healthy)} {mark(false == 0)}; of its variants (the rows "
+                  f"\"default, …\" and \"frugal …\", fault detection on): "
+                  f"{len(false_others)} of {len(others)} {mark(not false_others)}"
+                  + "".join(f"; {r['variant']}, {r['plant']} {' '.join(r['overrides'][-2:])}: "
+                            f"{controller(r)[0]['t']:.1f} s {controller(r)[0]['event']}"
+                            for r in false_others) + ".",
               f"Found within 2 s of failing: thrusters {within or 'none'}; within 2 s of their "
               f"first pulse after failing: thrusters {after_pulse or 'none'} of 8; e_|x,y| "
               f"≤ 5 cm in every run (worst {100 * worst_exy:.2f} cm) {mark(worst_exy <= 0.05)}.",

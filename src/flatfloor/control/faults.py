@@ -159,6 +159,25 @@ def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: 
         nu[:, 2] += ratio * np.interp(s, ws, wv)
     pe, pg, centred, v, gram, cross = _pulse_fit(s, nu, tk, dk, h, variance, wheel)
     delta, score = _joint_deficits(gram, cross, usable)
+    # the fit's own spread against the noise it was weighted by: a window the model does
+    # not hold (a residual above the noise) weighs its scores down, as an F-test does
+    n_s = s.size
+    rss = 0.0
+    active = 0
+    for i in range(delta.size):
+        if delta[i] != 0.0:
+            active += 1
+    for c in range(3):
+        w = 1.0 / max(variance[c] if variance[c] > 0.0 else v[c], 1e-12)
+        for j in range(n_s):
+            r = pe[j, c]
+            for i in range(delta.size):
+                r += delta[i] * pg[j, c, i]
+            rss += w * r * r
+    spread = rss / max(3 * n_s - 6 - active, 1)
+    if spread > 1.0:
+        for i in range(delta.size):
+            score[i] /= spread
     best = -1
     for i in range(delta.size):
         if low < delta[i] < high and score[i] > min_score and (
@@ -275,8 +294,8 @@ class PulseTest:
         platform: Platform,
         period_s: float,
         window_s: float = 2.0,
-        min_score: float = 24.0,
-        deficit: tuple[float, float] = (0.5, 1.5),
+        min_score: float = 40.0,
+        deficit: tuple[float, float] = (0.6, 1.5),
         outlier: float = 6.0,
     ) -> None:
         self.h = float(period_s)
@@ -479,7 +498,7 @@ class ThrusterMonitor:
         memory_s: float = 3.0,
         threshold: float = 0.7,
         min_pulses: float = 2.0,
-        min_score: float = 24.0,
+        min_score: float = 40.0,
         torque_scale: float = 1.0,
     ) -> None:
         self.h = float(period_s)
