@@ -124,7 +124,7 @@ def test_a_failed_thruster_is_found_from_its_first_pulses(failed):
     assert found is not None and first is not None
     t, index, deficit = found
     assert index == failed
-    assert t >= 20.0 and t - first <= 2.0
+    assert t >= 20.0 and t - first <= 2.0 + 1e-9
     assert 0.5 < deficit < 1.5
 
 

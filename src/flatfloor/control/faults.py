@@ -141,7 +141,8 @@ def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: 
                  usable: NDArray[np.bool_], low: float, high: float, min_score: float,
                  ws: Array, wv: Array, ratio: float
                  ) -> tuple[Array, Array, Array, Array, Array, Array, int]:
-    """:func:`_pulse_fit` then :func:`_joint_deficits`: pe, pg, centred, v, δ̂, s, and the
+    """:func:`_pulse_fit` then :func:`_joint_deficits`: pe, pg, centred, v (the fit's
+    residual variance per channel), δ̂, s, and the
     thruster of the highest s among those with δ̂ in (``low``, ``high``) and s above
     ``min_score`` (−1: none; −2: too few samples the encoder covers). With two or more
     encoder readings (``ws`` [s], ``wv`` [rad/s]) the heading rate is θ̇ + ``ratio`` ω_w
@@ -167,14 +168,18 @@ def _window_test(s: Array, nu: Array, tk: Array, dk: Array, h: float, variance: 
     for i in range(delta.size):
         if delta[i] != 0.0:
             active += 1
-    for c in range(3):
+    dof = max(3 * n_s - 6 - active, 1)
+    for c in range(3):  # v becomes the residual variance of the fit (the noise, not a fault)
         w = 1.0 / max(variance[c] if variance[c] > 0.0 else v[c], 1e-12)
+        sq = 0.0
         for j in range(n_s):
             r = pe[j, c]
             for i in range(delta.size):
                 r += delta[i] * pg[j, c, i]
-            rss += w * r * r
-    spread = rss / max(3 * n_s - 6 - active, 1)
+            sq += r * r
+        rss += w * sq
+        v[c] = sq * 3.0 / dof
+    spread = rss / dof
     if spread > 1.0:
         for i in range(delta.size):
             score[i] /= spread
@@ -498,7 +503,7 @@ class ThrusterMonitor:
         memory_s: float = 3.0,
         threshold: float = 0.7,
         min_pulses: float = 2.0,
-        min_score: float = 40.0,
+        min_score: float = 24.0,
         torque_scale: float = 1.0,
     ) -> None:
         self.h = float(period_s)
