@@ -47,12 +47,13 @@ against it); a re-plan that fails leaves the tracker on the mission plan. Its ti
 re-plan is kept in :attr:`Tracker.replan_times` (benchmarks/bench_tracker.py).
 
 A thruster that gives no thrust when commanded is found from the motion capture's
-velocities (handed over by :meth:`Tracker.measured`) or, without them, from the same
-residuals (:class:`~flatfloor.control.faults.ThrusterMonitor`, ``fault_detection``): it is
-then isolated — the tracker
-re-designs its gains and its feedforward on the thrusters left, and publishes which ones
-it uses (``usable``, carried by the controller node on ``/controller/thruster_health``, so
-that the modulator stops opening that valve) — and the controller node logs an event.
+velocities and the wheel encoder (handed over by :meth:`Tracker.measured` and
+:meth:`Tracker.measured_wheel`) or, without them, from the same residuals
+(:class:`~flatfloor.control.faults.ThrusterMonitor`, ``fault_detection``): it is then
+isolated — the tracker re-designs its gains and its feedforward on the thrusters left, and
+publishes which ones it uses (``usable``, carried by the controller node on
+``/controller/thruster_health``, so that the modulator stops opening that valve) — and the
+controller node logs an event.
 
 What it gives, against the paper's tracker on the same plants and seeds, is in
 benchmarks/RESULTS.md ("Tracker: accuracy against gas"); the default weights come from the
