@@ -276,9 +276,9 @@ class PulseTest:
     thruster i is healthy), divided by the fit's own spread (its weighted residual sum of
     squares over its degrees of freedom) when that is above 1, as an F-test does: a window
     the model does not hold weighs less. The noise variances are learnt from the fits'
-    residuals, so a fault's own signal does not inflate them. With a wheel encoder (:meth:`wheel`) the heading rate is taken
-    as the body's share of the angular momentum, θ̇ + (I_w / I) ω_w, and the wheel's
-    commands drop out. Thruster i is reported failed when s_i > ``min_score``, δ̂_i is
+    residuals, so a fault's own signal does not inflate them. With a wheel encoder
+    (:meth:`wheel`) the heading rate is taken as the body's share of the angular momentum,
+    θ̇ + (I_w / I) ω_w, and the wheel's commands drop out. Thruster i is reported failed when s_i > ``min_score``, δ̂_i is
     within ``deficit`` (a thruster cannot push backwards, nor miss more than all its
     thrust), no sample is left more than ``outlier`` σ from the fit (a measurement fault is
     not a thruster's), without an encoder the wheel was not at its speed limit in the
