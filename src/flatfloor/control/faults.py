@@ -268,24 +268,23 @@ class PulseTest:
     disturbance observer's error). Thruster i giving only a fraction 1 − δ_i of its thrust
     adds −δ_i g_ij, g_ij = Σ_k φ(s_j − t_k) on_ik Δ_ik: a step at each of its pulses, which
     a straight line cannot take. With P the projection off the straight lines and the
-    channels weighted by their noise variance σ_c², the
-    δ of every thruster that fired in the window are estimated at once (least squares,
-    G δ̂ = −⟨g, P e⟩ with G_ab = ⟨g_a, P g_b⟩), so that a burst of pulses a few per cent
-    off their nominal thrust is not blamed on one of them, and each is tested by its
-    likelihood-ratio statistic s_i = δ̂_i² / (G⁻¹)_ii (χ² of one degree of freedom when
-    thruster i is healthy), divided by the fit's own spread (its weighted residual sum of
-    squares over its degrees of freedom) when that is above 1, as an F-test does: a window
-    the model does not hold weighs less. The noise variances are learnt from the fits'
-    residuals, so a fault's own signal does not inflate them. With a wheel encoder
-    (:meth:`wheel`) the heading rate is taken as the body's share of the angular momentum,
-    θ̇ + (I_w / I) ω_w, and the wheel's commands drop out. Thruster i is reported failed when s_i > ``min_score``, δ̂_i is
-    within ``deficit`` (a thruster cannot push backwards, nor miss more than all its
-    thrust), no sample is left more than ``outlier`` σ from the fit (a measurement fault is
-    not a thruster's), without an encoder the wheel was not at its speed limit in the
-    window, and no thruster stuck open from some sample of the window on (a ramp of its
-    push, its coefficient within ``deficit``) explains the window as well: just after a
-    valve sticks open, the thrusters fighting it fire into a velocity that bends, which a
-    missing pulse of theirs would also explain.
+    channels weighted by their noise variance σ_c², the δ of every thruster that fired in
+    the window are estimated at once (least squares, G δ̂ = −⟨g, P e⟩ with G_ab = ⟨g_a, P
+    g_b⟩), so that a burst of pulses a few per cent off their nominal thrust is not blamed
+    on one of them, and each is tested by its likelihood-ratio statistic s_i = δ̂_i² /
+    (G⁻¹)_ii (χ² of one degree of freedom when thruster i is healthy), divided by the fit's
+    own spread (its weighted residual sum of squares over its degrees of freedom) when that
+    is above 1, as an F-test does: a window the model does not hold weighs less. The noise
+    variances are learnt from the fits' residuals, so a fault's own signal does not inflate
+    them. With a wheel encoder (:meth:`wheel`) the heading rate is taken as the body's share
+    of the angular momentum, θ̇ + (I_w / I) ω_w, and the wheel's commands drop out. Thruster
+    i is reported failed when s_i > ``min_score``, δ̂_i is within ``deficit`` (a thruster
+    cannot push backwards, nor miss more than all its thrust), no sample is left more than
+    ``outlier`` σ from the fit (a measurement fault is not a thruster's), without an encoder
+    the wheel was not at its speed limit in the window, and no thruster stuck open from some
+    sample of the window on (a ramp of its push, its coefficient within ``deficit``)
+    explains the window as well: just after a valve sticks open, the thrusters fighting it
+    fire into a velocity that bends, which a missing pulse of theirs would also explain.
 
     Parameters
     ----------
