@@ -5,9 +5,9 @@ Two tests run side by side each controller period:
 
 - :class:`PulseTest` holds each thruster's pulses against the measured velocity. A pulse of
   the ESA platform's thrusters (10 N for 0.1 s) changes its heading rate by about 1.5 °/s,
-  three times the motion capture's noise on it, and its velocity by 4.4 mm/s: one missing
-  pulse is seen in the next second, where the estimate's velocity (which predicted the
-  pulse) shows it only as the Kalman filter gives up its prediction. It needs a measured
+  three times the motion capture's noise on it, and its velocity by 4.4 mm/s: a few missing
+  pulses are found within a second or two, where the estimate's velocity (which predicted
+  each pulse) shows them only as the Kalman filter gives up its prediction. It needs a measured
   velocity (a motion capture that gives only the pose leaves it idle).
 - :class:`ThrusterMonitor` regresses the wrench the estimate's change does not explain on
   each thruster's commanded impulse (a slower test, used for a failed thruster when no
