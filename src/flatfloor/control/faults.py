@@ -240,6 +240,11 @@ class _Rows:
         i = self.start + int(np.searchsorted(self.t[self.start:self.end], t))
         self.start = max(self.start, min(i, self.end - keep))
 
+    def drop_through(self, t: float) -> None:
+        """Drop the rows stamped at or before ``t`` but the last of them (and the newest)."""
+        i = self.start + int(np.searchsorted(self.t[self.start:self.end], t, side="right"))
+        self.start = max(self.start, min(i - 1, self.end - 1))
+
     @property
     def times(self) -> Array:
         return self.t[self.start:self.end]
@@ -374,10 +379,7 @@ class PulseTest:
         self._samples.drop_before(stamp - self.window_s + 1e-9)
         # commands that ended before the window's first sample give it all their impulse
         # (the one before them stays: a constant the lines take)
-        first = self._samples.times[0]
-        times = self._commands.times
-        drop = int(np.searchsorted(times, first - 2 * self.h, side="right"))
-        self._commands.start += max(0, min(drop - 1, len(self._commands) - 1))
+        self._commands.drop_through(self._samples.times[0] - 2 * self.h)
 
     @property
     def ready(self) -> bool:

@@ -274,13 +274,13 @@ class Tracker:
             return
         lim = self.platform.wheel_torque_limit
         self._sent_on = np.asarray(on, dtype=bool) & self.usable
+        tau = min(max(float(tau), -lim), lim)  # what the wheel takes
         body = self._thrust_wrench @ self._sent_on.astype(float)
-        body[2] += self._w[2, 0] * min(max(float(tau), -lim), lim)
+        body[2] += self._w[2, 0] * tau
         theta = float(self._last[1][2])
         self._sent = _to_world(theta, body)
         if self.monitor is not None:
-            self.monitor.command(t, self._sent_on, min(max(float(tau), -lim), lim), theta,
-                                 float(self._last[1][6]))
+            self.monitor.command(t, self._sent_on, tau, theta, float(self._last[1][6]))
         if self.cfg.owed_impulse:
             self.owed += (self._last[2] - self._sent) * self.period_s
             self.owed *= math.exp(-self.period_s / self.cfg.owed_impulse_time_constant)
