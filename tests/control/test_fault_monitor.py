@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flatfloor.config import load_config
+from flatfloor.control import faults
 from flatfloor.control.faults import PulseTest, ThrusterMonitor, _pulse_fit
 
 P = load_config().platform.to_platform()
@@ -208,6 +209,29 @@ def test_the_encoder_takes_the_wheel_out():
             found = (flight.t, hit[0])
             break
     assert found is not None and found[1] == 2 and found[0] < 24.0
+
+
+def test_warm_up_loads_every_kernel_a_flight_uses_and_leaves_the_test_alone():
+    """After warm_up, a flight with and without the encoder (and a failure found) needs no
+    kernel compiled or loaded for another signature, and the test itself saw nothing."""
+    kernels = (faults._increments, faults._window_test)  # those called from Python
+    test = PulseTest(P, H)
+    test.warm_up()
+    loaded = [len(k.signatures) for k in kernels]
+    assert min(loaded) >= 1
+    assert len(test._commands) == len(test._samples) == len(test._wheel) == 0
+    assert test._variance is None
+    flight = Flight(seed=7, duty=np.where(np.arange(N) == 1, 0.25, 0.05))
+    found = None
+    while flight.t < 30.0 and found is None:
+        if flight.t >= 20.0 - 1e-9:
+            flight.gives[1] = 0.0
+        flight.step(test, tau=0.01)
+        if flight.t > 10.0:
+            test.wheel(flight.t, 0.0)
+        found = test.test(np.ones(N, dtype=bool))
+    assert found is not None and found[0] == 1
+    assert [len(k.signatures) for k in kernels] == loaded
 
 
 def test_samples_without_a_velocity_leave_the_monitor_on_its_regression():

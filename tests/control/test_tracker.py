@@ -13,7 +13,7 @@ from flatfloor.control.faults import ThrusterMonitor
 from flatfloor.control.modulators import SigmaDelta, WrenchSigmaDelta
 from flatfloor.control.nodes import ControllerNode, ModulatorNode, trajectory_message
 from flatfloor.control.tracker import Tracker, tracker_weights, wrench_map
-from flatfloor.control.tvlqr import tvlqr
+from flatfloor.control.tvlqr import design, tvlqr
 from flatfloor.messages.types import (
     ControlRequest,
     StateEstimate,
@@ -250,6 +250,25 @@ def test_isolate_keeps_the_wrench_of_the_feedback():
     after = W @ tracker.step(0.0, x)
     assert before[0] > 0.1 and after[0] > 0.1
     np.testing.assert_allclose(after, before, rtol=0.2, atol=0.05)
+
+
+@pytest.mark.parametrize("index", [0, 3, 6])
+def test_isolation_with_wheel_first_keeps_the_gains_a_re_design_would_give(index):
+    """With the gains on the body wrench, the thrusters left give it as the full set did:
+    swapping the map (no Riccati pass) is the full re-design, gain for gain."""
+    traj = accelerating_line()
+    tracker = Tracker.from_config(traj, P, TrackerConfig(fault_detection=False), H)
+    before = tracker.lqr
+    tracker.isolate(index, 0.0)
+    usable = np.ones(N, dtype=bool)
+    usable[index] = False
+    t_map = wrench_map(P, usable)
+    full = design(traj, P, before.weights, H, t_map)
+    np.testing.assert_array_equal(tracker.lqr.input_map, t_map)
+    np.testing.assert_allclose(tracker.lqr.gains, full.gains, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(tracker.lqr.hold_gain, full.hold_gain, rtol=1e-9, atol=1e-9)
+    x = perturbed(traj, 2.0, dx=np.array([0.03, -0.02, 0.05, 0.01, 0.0, 0.02, 1.0]))
+    np.testing.assert_allclose(tracker.lqr.step(2.0, x), full.step(2.0, x), atol=1e-9)
 
 
 def test_handover_carries_disturbance_owed_and_isolated_thrusters():

@@ -17,6 +17,7 @@ Two tests run side by side each controller period:
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numba
@@ -381,6 +382,32 @@ class PulseTest:
         # (the one before them stays: a constant the lines take)
         self._commands.drop_through(self._samples.times[0] - 2 * self.h)
 
+    def warm_up(self) -> None:
+        """Load the compiled kernels now (numba loads them from its cache on first use,
+        a few hundred milliseconds): a copy of the test is fed a window of pulses, with and
+        without the encoder, so that a real-time run's first steps do not wait for them.
+        This test is untouched."""
+        twin = copy.deepcopy(self)
+        twin.restart()
+        on = np.zeros(self.n, dtype=np.bool_)
+        ticks = round(self.window_s / self.h) + 3
+        for k in range(ticks):
+            t = k * self.h
+            on[:] = False
+            on[k % self.n] = True
+            twin.command(t, on, 0.0, 0.0)
+            twin.measure(t, np.zeros(3))
+            if k < ticks // 2:
+                twin.wheel(t, 0.0)
+        twin.test(np.ones(self.n, dtype=np.bool_))
+        twin.restart()
+        for k in range(ticks):
+            t = k * self.h
+            twin.command(t, on, 0.0, 0.0)
+            twin.measure(t, np.zeros(3))
+            twin.wheel(t, 0.0)
+        twin.test(np.ones(self.n, dtype=np.bool_))
+
     @property
     def ready(self) -> bool:
         """Whether a full window of measured velocities is there."""
@@ -551,6 +578,10 @@ class ThrusterMonitor:
                 wheel_speed: float = 0.0) -> None:
         """The command sent at ``t`` (see :meth:`PulseTest.command`)."""
         self.pulses.command(t, on, tau, theta, wheel_speed)
+
+    def warm_up(self) -> None:
+        """Load the compiled kernels now (see :meth:`PulseTest.warm_up`)."""
+        self.pulses.warm_up()
 
     def wheel(self, stamp: float, speed: float) -> None:
         """A measured wheel speed (see :meth:`PulseTest.wheel`)."""

@@ -50,7 +50,9 @@ A thruster that gives no thrust when commanded is found from the motion capture'
 velocities and the wheel encoder (handed over by :meth:`Tracker.measured` and
 :meth:`Tracker.measured_wheel`) or, without them, from the same residuals
 (:class:`~flatfloor.control.faults.ThrusterMonitor`, ``fault_detection``): it is then
-isolated — the tracker re-designs its gains and its feedforward on the thrusters left, and
+isolated — the tracker moves its gains and its feedforward onto the thrusters left (with
+``wheel_first`` by swapping the map from body wrench to thrusters, which leaves every gain as
+a re-design would give it; otherwise by a re-design), and
 publishes which ones it uses (``usable``, carried by the controller node on
 ``/controller/thruster_health``, so that the modulator stops opening that valve) — and the
 controller node logs an event.
@@ -193,8 +195,11 @@ class Tracker:
         return cls(design(trajectory, platform, weights, h, t_map), cfg)
 
     def isolate(self, index: int, t: float, why: str = "", kind: str = "failed") -> None:
-        """Stop using thruster ``index``: re-design the gains and the feedforward on the
-        thrusters left (``usable``) and record the fault in :attr:`faults`.
+        """Stop using thruster ``index``: move the gains and the feedforward onto the
+        thrusters left (``usable``) and record the fault in :attr:`faults`. With
+        ``wheel_first`` the gains act on the body wrench and stay as they are (only the map
+        from wrench to thrusters changes, a few microseconds); otherwise they are re-designed
+        (a Riccati pass over the plan).
 
         Raises
         ------
@@ -203,12 +208,16 @@ class Tracker:
         usable = self.usable.copy()
         usable[index] = False
         p, lqr = self.platform, self.lqr
+        self._ff = wrench_map(p, usable)
         if self.cfg.wheel_first:
-            t_map = wrench_map(p, usable)
+            # the gains act on the body wrench, which the thrusters left give exactly as the
+            # full set did (W T = I for both maps): B T, and so every gain, is unchanged, and
+            # only the map from wrench to thrusters is swapped (no Riccati pass in the step)
+            t_map = self._ff
+            self.lqr = lqr.with_input_map(t_map)
         else:
             t_map = np.diag(np.concatenate(([1.0], usable.astype(float))))
-        self._ff = wrench_map(p, usable)
-        self.lqr = design(self.trajectory, p, lqr.weights, self.period_s, t_map)
+            self.lqr = design(self.trajectory, p, lqr.weights, self.period_s, t_map)
         self._t_map = t_map
         self.usable = usable
         if kind == "stuck open":  # its push stays: the disturbance observer holds against it
@@ -218,7 +227,7 @@ class Tracker:
         if self.monitor is not None:
             self.monitor.forget(index)
         self.faults.append((t, f"thruster {index} found {kind}{why}: isolated, the "
-                               f"gains re-designed on the {int(usable.sum())} left"))
+                               f"gains moved onto the {int(usable.sum())} left"))
 
     # ------------------------------------------------------------------ the role's methods
 
@@ -253,7 +262,14 @@ class Tracker:
 
     def warm_up(self) -> None:
         """Build the re-planner (its NLP, once per process) now rather than at the first
-        re-plan: the controller node calls it before a real-time run's clock starts."""
+        re-plan, and load the fault monitor's compiled kernels: the controller node calls
+        it before a real-time run's clock starts."""
+        if self.monitor is not None:
+            self.monitor.warm_up()
+        self._build_planner()
+
+    def _build_planner(self) -> None:
+        """The re-planner, built once (and its NLP once per process)."""
         if self.cfg.replan_horizon > 0 and self._planner is None:
             # the re-plan runs between the estimate and the mission plan, which kept to the
             # floor: no floor bounds of its own (the controller does not know the floor)
@@ -353,7 +369,7 @@ class Tracker:
     def _replan(self, t: float, x: Array) -> None:
         """Plan from ``x`` to the mission plan's state ``replan_horizon`` ahead and design
         the LQR about it (nothing within two periods of the mission plan's end)."""
-        self.warm_up()
+        self._build_planner()
         assert self._planner is not None
         cfg, h = self.cfg, self.period_s
         self._next_replan = t + cfg.replan_period

@@ -360,6 +360,25 @@ class TVLQR:
         v = k @ diff(x_hat, x_ref)
         return u_ref - (v if self.input_map is None else self.input_map @ v)
 
+    def with_input_map(self, input_map: ArrayLike) -> TVLQR:
+        """The same gains acting through another input map T (shape (nu, m)), without a
+        Riccati pass: right for a T that gives the same B T as this one's (e.g. another
+        least-norm map of the body wrench onto fewer thrusters, when the dynamics see the
+        thrusters only through the wrench they give).
+
+        Raises
+        ------
+        ValueError : T's shape is not this map's.
+        """
+        t_map = np.array(input_map, dtype=float)
+        if self.input_map is None or t_map.shape != self.input_map.shape:
+            raise ValueError(f"the input map must have shape "
+                             f"{None if self.input_map is None else self.input_map.shape}, "
+                             f"got {t_map.shape}")
+        return TVLQR(self.trajectory, self.platform, self.period_s, self.times, self.gains,
+                     self.weights, self.hold_state, self.hold_input, self.hold_gain,
+                     self.hold_cost, self._tick_x, self._tick_u, t_map)
+
     def reset(self) -> None:
         """No state: the controller is a pure function of (t, x̂). Present for the node API."""
 
