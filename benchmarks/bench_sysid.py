@@ -10,10 +10,11 @@ floor's slope field against the truth's over the traversed area (correlation).
 
 The peer, in the same run, is the nominal model: its error against the same truths.
 
-Run: ``.venv/bin/python benchmarks/bench_sysid.py [N_PLANTS] [WORKERS] [--floor flat]``
-(default 20 and 2: about 20 minutes on 2 cores). ``--floor flat`` flies the same plants on a
-level floor: what the platform's parameters come to when no floor is there to confound them
-(no floor correlation then).
+Run: ``.venv/bin/python benchmarks/bench_sysid.py [N_PLANTS] [WORKERS] [--floor flat]
+[--window S]`` (default 20 and 2: about 20 minutes on 2 cores). ``--floor flat`` flies the
+same plants on a level floor: what the platform's parameters come to when no floor is there
+to confound them (no floor correlation then); ``--window S`` is passed to ``flatfloor
+identify``.
 """
 
 from __future__ import annotations
@@ -91,7 +92,8 @@ PAPER_FLOOR = {"map": "default", "height_range": 0.0008, "contact": "pads"}
 FLAT_FLOOR = {"map": "flat", "contact": "pads"}
 
 
-def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR) -> dict[str, Any]:
+def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR,
+        identify_args: tuple[str, ...] = ()) -> dict[str, Any]:
     from flatfloor.config import load_config
     from flatfloor.sim.floor import load_floor
 
@@ -106,7 +108,8 @@ def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR) -> dict[s
     if run.returncode:
         return {"seed": seed, "error": run.stderr[-500:]}
     ident = subprocess.run([*CLI, "identify", str(work / "run" / "log.mcap"), "--quiet",
-                            "--out", str(work / "id")], capture_output=True, text=True)
+                            "--out", str(work / "id"), *identify_args], capture_output=True,
+                           text=True)
     if ident.returncode:
         return {"seed": seed, "error": ident.stderr[-500:]}
     data = json.loads((work / "id" / "identification.json").read_text())
@@ -164,11 +167,17 @@ def main() -> None:
     flat = "--floor" in sys.argv and sys.argv[sys.argv.index("--floor") + 1] == "flat"
     if flat:
         args.remove("flat")
+    identify_args: tuple[str, ...] = ()
+    if "--window" in sys.argv:
+        value = sys.argv[sys.argv.index("--window") + 1]
+        args.remove(value)
+        identify_args = ("--window", value)
     n = int(args[0]) if args else 20
     workers = int(args[1]) if len(args) > 1 else 2
     floor_cfg = FLAT_FLOOR if flat else PAPER_FLOOR
     with tempfile.TemporaryDirectory() as root, ProcessPoolExecutor(workers) as pool:
-        results = list(pool.map(one, range(n), [root] * n, [floor_cfg] * n))
+        results = list(pool.map(one, range(n), [root] * n, [floor_cfg] * n,
+                                [identify_args] * n))
     bad = [r for r in results if "error" in r]
     for r in bad:
         print(f"plant {r['seed']}: {r['error']}")
@@ -182,7 +191,8 @@ def main() -> None:
         "wheel friction": ["wheel_friction_viscous", "wheel_friction_coulomb"],
     }
     print(f"## {len(good)} random plants, one 300 s sysid log each, floor "
-          f"{'level' if flat else 'the paper map (0.8 mm, pads)'}\n")
+          f"{'level' if flat else 'the paper map (0.8 mm, pads)'}"
+          f"{', identify ' + ' '.join(identify_args) if identify_args else ''}\n")
     print("| parameter | worst error | median error | nominal's worst error | within ±3σ "
           "| flagged |")
     print("|---|---|---|---|---|---|")

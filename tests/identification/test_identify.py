@@ -161,6 +161,39 @@ def test_bad_logs_are_one_line_errors(tmp_path: Path, capsys: Any, make: Any,
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("value", ["1", "nan", "5000"])
+def test_a_bad_window_is_a_one_line_error(sysid_log: Path, tmp_path: Path, capsys: Any,
+                                         value: str) -> None:
+    status = main(["identify", str(sysid_log), "--window", value, "--out",
+                   str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "--window" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_longer_windows_on_a_level_floor_narrow_the_thrusters_sigma(
+        sysid_log: Path, identified: Path, tmp_path: Path) -> None:
+    """A whole 120 s log as one stretch of unknown start uses each pulse's effect on the
+    rest of it: every thruster's force and direction comes with a smaller σ than with the
+    default windows, and stays within the bounds the default meets."""
+    out = tmp_path / "long"
+    assert main(["identify", str(sysid_log), "--no-floor", "--window", "200", "--out",
+                 str(out), "--quiet"]) == 0
+    short = json.loads((identified / "identification.json").read_text())
+    long = json.loads((out / "identification.json").read_text())
+    assert long["window_s"] == 200 and short["window_s"] < 200
+    truth = _truth()
+    for i in range(8):
+        for what in ("force", "angle"):
+            k = f"thruster{i}_{what}"
+            assert long["parameters"][k]["sigma"] < 0.9 * short["parameters"][k]["sigma"], k
+            err = long["parameters"][k]["value"] - truth[k]
+            if what == "angle":
+                assert abs(math.remainder(err, math.tau)) <= TOLERANCE["angle"], k
+            else:
+                assert abs(err) <= TOLERANCE["force"] * truth[k], k
+
+
 def test_a_log_without_commands_is_refused(tmp_path: Path, capsys: Any) -> None:
     assert main(["run", "coast", "--set", "scenario.duration=2", "--quiet", "--out",
                  str(tmp_path / "c")]) == 0

@@ -33,6 +33,11 @@ def add_identify_parser(sub: Any) -> None:
                    "pads' circle; finer maps need more coverage than a 5-minute log gives)")
     p.add_argument("--no-floor", action="store_true",
                    help="do not learn the floor (a level floor is assumed)")
+    p.add_argument("--window", type=float, default=None, metavar="S",
+                   help="length of the stretches whose starting position and velocity are "
+                   "unknown [s] (default 12): longer ones use more of each pulse's effect "
+                   "and suit a level floor (100 s gives about half the σ), shorter ones keep "
+                   "a floor the map does not hold from building up into the thrusters")
     add_overwrite(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -44,7 +49,7 @@ def run_identify(args: argparse.Namespace) -> int:
     from flatfloor.config import config_to_dict, load_config
     from flatfloor.errors import ConfigError
     from flatfloor.identification.data import load_recording
-    from flatfloor.identification.estimate import Problem, Setup, fit, physical
+    from flatfloor.identification.estimate import WINDOW_S, Problem, Setup, fit, physical
     from flatfloor.identification.floor import FloorBasis
     from flatfloor.identification.outputs import write_outputs
     from flatfloor.io.folder import OutputFolder, check_path
@@ -54,6 +59,9 @@ def run_identify(args: argparse.Namespace) -> int:
         check_path(path, "LOG")
     if not (math.isfinite(args.floor_spacing) and 0.1 <= args.floor_spacing <= 5.0):
         raise ConfigError(f"--floor-spacing {args.floor_spacing}: between 0.1 and 5 m")
+    window = WINDOW_S if args.window is None else args.window
+    if not (math.isfinite(window) and 2.0 <= window <= 3600.0):
+        raise ConfigError(f"--window {args.window}: between 2 and 3600 s")
     config = config_to_dict(load_config(args.config)) if args.config else None
     recs = [load_recording(p, config) for p in args.logs]
     cfg = recs[0].config
@@ -67,7 +75,7 @@ def run_identify(args: argparse.Namespace) -> int:
         xs = np.concatenate([r.pose[:, 0] for r in recs])
         ys = np.concatenate([r.pose[:, 1] for r in recs])
         floor = FloorBasis.around(xs, ys, args.floor_spacing)
-    result = fit(Problem(recs, setup, floor))
+    result = fit(Problem(recs, setup, floor, window))
     est = physical(result)
     command = "flatfloor identify " + " ".join(args.logs)
     with OutputFolder(out, command, overwrite=args.overwrite) as folder:

@@ -130,6 +130,7 @@ def write_outputs(out: Path, fit: Fit, est: dict[str, Estimate], logs: list[str]
         "residual_rms": fit.rms,
         "noise_sigma": fit.sigmas,
         "samples": fit.samples,
+        "window_s": fit.problem.window_s,
         "assumed": {"thruster_positions": "nominal (platform.thrusters): a log identifies "
                     "each thruster's lever arm about the centre of mass, not its position"},
         "floor": floor_info,
