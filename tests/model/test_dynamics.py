@@ -91,6 +91,20 @@ def test_jacobians_match_finite_differences(x, u):
         np.testing.assert_allclose(b[:, j], fd, atol=1e-8)
 
 
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.tuples(states, inputs), min_size=1, max_size=6))
+def test_jacobians_of_many_points_are_those_of_each(points):
+    xs = np.array([x for x, _ in points])
+    us = np.array([u for _, u in points])
+    a, b = jacobians(xs, us, P)
+    assert a.shape == (len(points), 7, 7) and b.shape == (len(points), 7, 9)
+    for k, (x, u) in enumerate(points):
+        a1, b1 = jacobians(x, u, P)
+        np.testing.assert_array_equal(a[k], a1)
+        np.testing.assert_array_equal(b[k], b1)
+        np.testing.assert_array_equal(b1, P.input_matrix(float(x[2])))
+
+
 def test_casadi_uses_the_same_dynamics():
     xs, us = ca.SX.sym("x", 7), ca.SX.sym("u", 9)
     f = ca.Function("f", [xs, us], [casadi_xdot(xs, us, P)])

@@ -477,11 +477,7 @@ def design(
     times = trajectory.t0 + h * np.arange(m)
     xs = trajectory.state(times)
     us = trajectory.input(times)
-    a_c = np.empty((m, NX, NX))
-    b_c = np.empty((m, NX, platform.nu))
-    for k in range(m):
-        a_c[k], b_c[k] = jacobians(xs[k], us[k], platform)
-    a_d, b_d = discretise(a_c, b_c, h)
+    a_d, b_d = discretise(*jacobians(xs, us, platform), h)
     p_final = np.diag(weights.qf) if weights.qf is not None and terminal_cost is None else p_hold
     gains, _ = riccati_backward(a_d, mapped(b_d), q, r, p_final)
     return TVLQR(trajectory, platform, h, times, gains, weights, x_f, u_f, k_hold, p_hold, xs,

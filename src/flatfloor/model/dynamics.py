@@ -87,15 +87,20 @@ def xdot(
 def jacobians(
     x: NDArray[np.float64], u: NDArray[np.float64], p: Platform
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Analytic A = ∂ẋ/∂x, shape (7, 7), and B = ∂ẋ/∂u, shape (7, 1 + n), on a flat floor."""
-    th = float(x[2])
-    c, s = math.cos(th), math.sin(th)
-    w = p.wrench_matrix
-    fb = w[:2] @ u
-    a = np.zeros((NX, NX))
-    a[0, 3] = a[1, 4] = a[2, 5] = 1.0
-    a[3, 2] = (-s * fb[0] - c * fb[1]) / p.mass
-    a[4, 2] = (c * fb[0] - s * fb[1]) / p.mass
+    """Analytic A = ∂ẋ/∂x, shape (7, 7), and B = ∂ẋ/∂u, shape (7, 1 + n), on a flat floor;
+    for m states and inputs (shapes (m, 7) and (m, 1 + n)) the m of each, shapes (m, 7, 7)
+    and (m, 7, 1 + n)."""
+    x = np.asarray(x, dtype=float)
+    th = x[..., 2]
+    c, s = np.cos(th), np.sin(th)
+    u = np.asarray(u, dtype=float)
+    w = p.wrench_matrix[:2]
+    # the body force (…, 2) [N], a product per point: the same bits for one point or many
+    fb = w @ u if u.ndim == 1 else np.array([w @ row for row in u]).reshape(*th.shape, 2)
+    a = np.zeros((*th.shape, NX, NX))
+    a[..., 0, 3] = a[..., 1, 4] = a[..., 2, 5] = 1.0
+    a[..., 3, 2] = (-s * fb[..., 0] - c * fb[..., 1]) / p.mass
+    a[..., 4, 2] = (c * fb[..., 0] - s * fb[..., 1]) / p.mass
     return a, p.input_matrix(th)
 
 

@@ -107,19 +107,21 @@ class Platform:
         """Control size: 1 + n, u = [τ, f_0 … f_{n-1}] in [N m, N …]."""
         return 1 + len(self.forces)
 
-    def input_matrix(self, theta: float) -> NDArray[np.float64]:
-        """The paper's B(θ) of eq. (1): ẋ = A x + B(θ) u, shape (7, 1 + n).
+    def input_matrix(self, theta: float | NDArray[np.float64]) -> NDArray[np.float64]:
+        """The paper's B(θ) of eq. (1): ẋ = A x + B(θ) u, shape (7, 1 + n); for headings of
+        shape (m,), the m matrices, shape (m, 7, 1 + n).
 
         Rows 3–4 are the world-frame forces over m, row 5 the body torque over I_b and row 6
         the wheel torque over I_w.
         """
-        c, s = math.cos(theta), math.sin(theta)
+        th = np.asarray(theta, dtype=float)
+        c, s = np.cos(th)[..., None], np.sin(th)[..., None]
         w = self.wrench_matrix
-        b = np.zeros((NX, self.nu))
-        b[3] = (c * w[0] - s * w[1]) / self.mass
-        b[4] = (s * w[0] + c * w[1]) / self.mass
-        b[5] = w[2] / self.inertia
-        b[6, 0] = 1.0 / self.wheel_inertia
+        b = np.zeros((*th.shape, NX, self.nu))
+        b[..., 3, :] = (c * w[0] - s * w[1]) / self.mass
+        b[..., 4, :] = (s * w[0] + c * w[1]) / self.mass
+        b[..., 5, :] = w[2] / self.inertia
+        b[..., 6, 0] = 1.0 / self.wheel_inertia
         return b
 
     def pad_positions(self) -> NDArray[np.float64]:
