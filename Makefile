@@ -31,7 +31,8 @@ demo: $(STAMP)
 test: $(STAMP) chromium
 	$(BIN)/ruff check src tests benchmarks examples docs
 	$(BIN)/lint-imports
-	$(BIN)/pytest -n auto --dist loadfile
+	$(BIN)/pytest -n auto --dist loadfile -m "not fork"
+	$(BIN)/pytest -m fork
 
 # headless Chromium for the report's browser test (Debian's package, without its recommended
 # packages: the test drives it over a pipe, so neither the driver nor printing, sharing or

@@ -16,6 +16,10 @@ from flatfloor.analysis.figure_worker import FigureWorker
 from flatfloor.analysis.figures import RUN_FIGURES, figure_names, save_figures
 from flatfloor.analysis.result import SimResult
 
+# the worker forks, which it does only in a process with no other threads: make test runs
+# these in a pass of their own, after the parallel one (whose workers keep other files' threads)
+pytestmark = pytest.mark.fork
+
 
 def _result(n: int = 900) -> SimResult:
     rng = np.random.default_rng(3)

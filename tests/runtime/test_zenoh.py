@@ -245,7 +245,7 @@ def test_no_socket_listens_or_connects_beyond_loopback(realtime_run):
 def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run):
     proc, pids, port, out = realtime_run
     children = [psutil.Process(pid) for pid in pids.values()]
-    time.sleep(2.0)  # 20 ticks at 10 Hz
+    time.sleep(5.0)  # 50 ticks at 10 Hz (some of them late on a loaded machine)
     os.kill(pids["controller"], signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1
