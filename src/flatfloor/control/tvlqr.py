@@ -368,13 +368,14 @@ class TVLQR:
 
         Raises
         ------
-        ValueError : T's shape is not this map's.
+        ValueError : this LQR has no input map, or T's shape is not its map's.
         """
         t_map = np.array(input_map, dtype=float)
-        if self.input_map is None or t_map.shape != self.input_map.shape:
-            raise ValueError(f"the input map must have shape "
-                             f"{None if self.input_map is None else self.input_map.shape}, "
-                             f"got {t_map.shape}")
+        if self.input_map is None:
+            raise ValueError("this LQR acts on the inputs themselves: re-design it instead")
+        if t_map.shape != self.input_map.shape:
+            raise ValueError(f"the input map must have shape {self.input_map.shape}, got "
+                             f"{t_map.shape}")
         return TVLQR(self.trajectory, self.platform, self.period_s, self.times, self.gains,
                      self.weights, self.hold_state, self.hold_input, self.hold_gain,
                      self.hold_cost, self._tick_x, self._tick_u, t_map)
