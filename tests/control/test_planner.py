@@ -168,6 +168,18 @@ def test_nlp_is_built_once_per_knot_count() -> None:
     assert other.plan(at(0.0), at(0.1), 8.0, knots=17).build_time_s == 0.0
 
 
+def test_prepare_builds_every_solver_a_request_may_try() -> None:
+    """After prepare, neither a cold request nor a primal-dual warm start of the same NLP
+    (the re-planner's) builds anything."""
+    planner = Planner(P, CFG.planner, CFG.floor.area)
+    planner.prepare(knots=13)
+    cold = planner.plan(at(0.0), at(0.2), 6.0, knots=13)
+    assert cold.build_time_s == 0.0
+    warm = planner.plan(at(0.01), at(0.2), 6.0, knots=13, warm_start=cold)
+    assert warm.build_time_s == 0.0
+    assert planner.prepare(knots=13) == 0.0  # and again: nothing left to build
+
+
 def test_warm_start_from_a_trajectory_gives_the_same_optimum() -> None:
     first = PLANNER.plan(CIRCLE[0], CIRCLE[1], 5.0)
     target = CIRCLE[1] + np.array([0.02, 0, 0, 0, 0, 0, 0])

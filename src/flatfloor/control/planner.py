@@ -298,6 +298,10 @@ def _platform_key(p: Platform) -> tuple[Any, ...]:
     return (p.mass, p.inertia, p.wheel_inertia, p.wrench_matrix.tobytes())
 
 
+SOLVER_KINDS = ("linear", "warm", "fast", "robust")
+"""The solvers a request may try (:func:`_ipopt_options`), each created on its first use."""
+
+
 def _ipopt_options(cfg: PlannerConfig, kind: str) -> dict[str, Any]:
     """IPOPT's options for a solver kind: ``fast`` (Mehrotra from the guess), ``robust``
     (IPOPT's default algorithm), ``warm`` (Mehrotra from a previous plan's optimum, primal and
@@ -1014,6 +1018,19 @@ class Planner:
                 attempts.append(warm)
         attempts += [_Attempt("fast", w0), _Attempt("robust", w0)]
         return attempts, lbx, ubx
+
+    def prepare(self, knots: int | None = None) -> float:
+        """Build the NLP of ``knots`` (default ``planner.knots``) and every solver a request
+        may try (:data:`SOLVER_KINDS`) now, not on first use: a real-time re-planner calls
+        it before the clock starts (the first warm-started re-plan otherwise creates its
+        solver, some 50 ms). Returns the build time spent [s]."""
+        n = self.cfg.knots if knots is None else int(knots)
+        nlp, spent = _get_nlp(n, self.platform, self.r_diag, self.cfg)
+        with nlp.lock:
+            for kind in SOLVER_KINDS:
+                nlp.solver(kind)
+                spent += nlp.last_build_s
+        return spent
 
     def plan(
         self,

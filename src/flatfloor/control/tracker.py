@@ -277,7 +277,7 @@ class Tracker:
             # plan is tracked until the next)
             settings = PlannerConfig(knots=self.cfg.replan_knots, max_iterations=15)
             self._planner = Planner(self.platform, settings, floor_area=(1e3, 1e3))
-            self._planner.plan(np.zeros(NX), np.zeros(NX), 1.0)
+            self._planner.prepare()
 
     def reference(self, t: float) -> tuple[Array, Array, Array]:
         """(x_ref, u_ref, K) at time t (see :meth:`TVLQR.reference`)."""
