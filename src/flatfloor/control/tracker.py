@@ -79,7 +79,7 @@ from flatfloor.control.planner import Planner, PlanResult
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.control.tvlqr import TVLQR, LqrWeights, bryson_weights, design
 from flatfloor.errors import PlanningError
-from flatfloor.model.platform import NX, Platform
+from flatfloor.model.platform import Platform
 
 Array = NDArray[np.float64]
 
