@@ -384,29 +384,20 @@ class PulseTest:
 
     def warm_up(self) -> None:
         """Load the compiled kernels now (numba loads them from its cache on first use,
-        a few hundred milliseconds): a copy of the test is fed a window of pulses, with and
-        without the encoder, so that a real-time run's first steps do not wait for them.
+        a few hundred milliseconds): a copy of the test is fed a window of pulses, without
+        and with the encoder, so that a real-time run's first steps do not wait for them.
         This test is untouched."""
         twin = copy.deepcopy(self)
-        twin.restart()
-        on = np.zeros(self.n, dtype=np.bool_)
-        ticks = round(self.window_s / self.h) + 3
-        for k in range(ticks):
-            t = k * self.h
-            on[:] = False
-            on[k % self.n] = True
-            twin.command(t, on, 0.0, 0.0)
-            twin.measure(t, np.zeros(3))
-            if k < ticks // 2:
-                twin.wheel(t, 0.0)
-        twin.test(np.ones(self.n, dtype=np.bool_))
-        twin.restart()
-        for k in range(ticks):
-            t = k * self.h
-            twin.command(t, on, 0.0, 0.0)
-            twin.measure(t, np.zeros(3))
-            twin.wheel(t, 0.0)
-        twin.test(np.ones(self.n, dtype=np.bool_))
+        usable = np.ones(self.n, dtype=np.bool_)
+        for encoder in (False, True):
+            twin.restart()
+            for k in range(round(self.window_s / self.h) + 3):
+                t = k * self.h
+                twin.command(t, np.arange(self.n) == k % self.n, 0.0, 0.0)
+                twin.measure(t, np.zeros(3))
+                if encoder:
+                    twin.wheel(t, 0.0)
+            twin.test(usable)
 
     @property
     def ready(self) -> bool:
