@@ -15,7 +15,7 @@ from types import FrameType, TracebackType
 
 from flatfloor.errors import Terminated
 
-__all__ = ["checkpoint", "deferred", "handle", "interrupt_in"]
+__all__ = ["checkpoint", "deferred", "handle", "interrupt", "interrupt_in"]
 
 _state: dict[str, object] = {"depth": 0, "pending": None}
 
@@ -23,7 +23,12 @@ _state: dict[str, object] = {"depth": 0, "pending": None}
 def handle(signum: int, frame: FrameType | None) -> None:
     """Raise KeyboardInterrupt (SIGINT) or :class:`~flatfloor.errors.Terminated` (SIGTERM),
     or, inside :func:`deferred`, remember it for the end of the section."""
-    exc: BaseException = Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+    interrupt(Terminated() if signum == signal.SIGTERM else KeyboardInterrupt())
+
+
+def interrupt(exc: BaseException) -> None:
+    """What a signal handler does with the exception it stands for: raise it now, or, inside
+    :func:`deferred`, remember it (the first one) for the end of the section."""
     if _state["depth"]:
         if _state["pending"] is None:
             _state["pending"] = exc

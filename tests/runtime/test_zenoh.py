@@ -260,10 +260,34 @@ def test_a_killed_node_ends_the_run_naming_it_and_leaves_no_process(realtime_run
     # what ran is kept, beside the folder (which a complete run alone creates)
     assert not out.exists()
     out = out.with_name(out.name + ".partial")
+    assert (out / "metrics.json").exists(), err
     m = json.loads((out / "metrics.json").read_text())
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert 10 < len(rows) < 302 and m["e_xy_m"] is not None
     assert (out / "log.partial.mcap").exists()
+
+
+def test_a_nodes_sigterm_inside_a_tick_waits_for_the_tick_to_end():
+    # the simulator's tick (plant, sensors, recorder) runs in a deferred section: a SIGTERM
+    # that lands half-way must not tear the recorder's rows (the run's record would be lost)
+    from flatfloor.interrupts import deferred
+    from flatfloor.running.zenoh_node import Stop, install_stop_handlers
+
+    old = signal.getsignal(signal.SIGTERM)
+    try:
+        install_stop_handlers(watch_parent=False)
+        rows = []
+        with pytest.raises(Stop, match="SIGTERM"), deferred():
+            rows.append("t")
+            os.kill(os.getpid(), signal.SIGTERM)  # handled here, between two bytecodes
+            time.sleep(0.01)
+            rows.append("u")
+        assert rows == ["t", "u"]  # the tick was whole
+        with pytest.raises(Stop):  # outside a tick it stops at once
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def test_ctrl_c_stops_every_process_and_keeps_what_ran(tmp_path):

@@ -43,6 +43,7 @@ from flatfloor.config import config_to_dict
 from flatfloor.control.nodes import message_trajectory, trajectory_message
 from flatfloor.control.trajectory import Trajectory
 from flatfloor.errors import ConfigError
+from flatfloor.interrupts import deferred, interrupt
 from flatfloor.io.mcap_log import (
     LOG_NAME,
     PARTIAL_LOG_NAME,
@@ -123,7 +124,7 @@ def install_stop_handlers(watch_parent: bool) -> None:
     supervisor holds its other end: if the supervisor dies, the node stops)."""
 
     def on_term(signum: int, frame: object) -> None:
-        raise Stop(signal.Signals(signum).name)
+        interrupt(Stop(signal.Signals(signum).name))  # inside deferred(): at its end
 
     signal.signal(signal.SIGTERM, on_term)
     if watch_parent:
@@ -540,8 +541,9 @@ def run_simulator_lockstep(
             clock.remote_s = 0.0
             if clock_pub is not None:  # use_sim_time nodes: the time of the tick now run
                 clock_pub.publish(ex.t_ns)
-            ex.step()
-            send(ex.t_ns - base)
+            with deferred():  # a signal stops the run between two ticks: a tick cut in
+                ex.step()     # two would tear the recorder's rows (and lose the record)
+                send(ex.t_ns - base)
             now = time.monotonic()
             own.record(now - t_tick - clock.remote_s,
                        now - clock.deadline if clock.deadline is not None else 0.0)

@@ -37,6 +37,7 @@ import numpy as np
 import zenoh
 
 from flatfloor.errors import FlatfloorError
+from flatfloor.interrupts import deferred
 from flatfloor.messages.registry import MESSAGES
 from flatfloor.messages.ros import decode, encode, encoder_for, twist_of
 from flatfloor.messages.types import Message, MocapPose, NodeEvents
@@ -831,26 +832,31 @@ class NodeHost:
             if wait > 0:
                 time.sleep(wait)
             deadline = epoch_s + (t_ns + base) * 1e-9
-            for topic, reader in self.readers.items():
-                reader.poll()
-                topics[topic] = reader.latest
-            for node in self.nodes:
-                if t_ns % node.period_ns:
-                    continue
-                t0 = time.time()
-                inputs = {
-                    p: self.given[p] if p in self.given else topics.get(port.topic)
-                    for p, port in node.inputs.items()
-                }
-                out = node.step(t_ns, inputs)
-                self._publish(out, node)
-                for port, msg in out.items():
-                    topics[node.outputs[port].topic] = msg
-                now = time.time()
-                self.deadlines[node.name].record(now - t0, now - deadline)
-            if on_tick is not None:
-                on_tick(t_ns)
+            with deferred():  # a signal stops the loop between two ticks, not inside one
+                self._tick(t_ns, topics, deadline)
+                if on_tick is not None:
+                    on_tick(t_ns)
             t_ns += base
+
+    def _tick(self, t_ns: int, topics: dict[str, Message | None], deadline: float) -> None:
+        """One wall-clock tick: the latest input messages, then each node due at ``t_ns``."""
+        for topic, reader in self.readers.items():
+            reader.poll()
+            topics[topic] = reader.latest
+        for node in self.nodes:
+            if t_ns % node.period_ns:
+                continue
+            t0 = time.time()
+            inputs = {
+                p: self.given[p] if p in self.given else topics.get(port.topic)
+                for p, port in node.inputs.items()
+            }
+            out = node.step(t_ns, inputs)
+            self._publish(out, node)
+            for port, msg in out.items():
+                topics[node.outputs[port].topic] = msg
+            now = time.time()
+            self.deadlines[node.name].record(now - t0, now - deadline)
 
 
 # ----------------------------------------------------------------------------- remote nodes
