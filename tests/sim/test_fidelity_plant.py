@@ -13,11 +13,11 @@ import flatfloor
 from flatfloor.config import build_config
 from flatfloor.errors import ConfigError
 from flatfloor.messages.types import PlatformState, ThrusterCommand, WheelCommand
+from flatfloor.model.platform import STANDARD_GRAVITY
 from flatfloor.runtime.node import check_node, seconds_to_ns
-from flatfloor.sim.actuators import G0, GasSupply
+from flatfloor.sim.actuators import GasSupply
 from flatfloor.sim.floor import FloorMap
 from flatfloor.sim.kernel import (
-    GRAVITY,
     advance,
     advance_reference,
     contact_loads,
@@ -72,7 +72,7 @@ def slope_floor(gx: float, gy: float) -> FloorMap:
 @pytest.mark.parametrize("com", [(0.03, -0.02), (-0.05, 0.04), (0.0, 0.1)])
 def test_pad_loads_put_the_weight_at_the_centre_of_mass(com):
     p = platform(com_offset=list(com))
-    w = p.mass * GRAVITY
+    w = p.mass * STANDARD_GRAVITY
     loads = p.pad_loads(w)
     assert loads.sum() == pytest.approx(w, rel=1e-14)
     np.testing.assert_allclose(loads @ p.pad_positions(), w * np.array(com), atol=1e-12 * w)
@@ -103,7 +103,7 @@ def test_a_uniform_slope_pushes_at_the_centre_of_mass(theta, slope):
     c = np.array([0.05, -0.03])
     p = platform(com_offset=c.tolist())
     floor = slope_floor(*slope)
-    w = p.mass * GRAVITY
+    w = p.mass * STANDARD_GRAVITY
     loads = p.pad_loads(w)
     x = np.array([0.4, 1.2, theta, 0, 0, 0, 0])
     fx, fy, tz = contact_wrench(p.com_state(x), contact_points(p, "pads"), loads, floor)
@@ -124,10 +124,10 @@ def test_a_uniform_slope_pushes_at_the_centre_of_mass(theta, slope):
     pl = plant_of({"com_offset": c.tolist()}, x, floor)
     end = fly(pl, 10.0)
     assert abs(end[5]) < 1e-12 and abs(end[2] - theta) < 1e-12
-    np.testing.assert_allclose(end[3:5], -GRAVITY * np.array(slope) * 10.0, rtol=1e-9,
+    np.testing.assert_allclose(end[3:5], -STANDARD_GRAVITY * np.array(slope) * 10.0, rtol=1e-9,
                                atol=1e-13)
-    np.testing.assert_allclose(end[:2] - x[:2], -GRAVITY * np.array(slope) * 50.0, rtol=1e-9,
-                               atol=1e-12)
+    np.testing.assert_allclose(end[:2] - x[:2], -STANDARD_GRAVITY * np.array(slope) * 50.0,
+                               rtol=1e-9, atol=1e-12)
 
 
 def test_the_truth_state_is_the_geometric_centres():
@@ -249,7 +249,7 @@ def tank(**kw) -> dict:
 
 
 def _c(isp=60.0) -> float:
-    return isp * G0
+    return isp * STANDARD_GRAVITY
 
 
 @pytest.mark.parametrize("law", ["isothermal", "adiabatic"])
@@ -359,7 +359,7 @@ def test_an_ideal_supply_counts_the_gas_of_the_impulse():
     pl = plant_of({})
     assert not pl.gas.enabled
     fly(pl, 2.0, on=(0, 5))
-    assert pl.stats.gas_used_kg == pl.stats.impulse_Ns / (60.0 * G0)
+    assert pl.stats.gas_used_kg == pl.stats.impulse_Ns / (60.0 * STANDARD_GRAVITY)
     default = GasSupply()
     m_fill = 2.0e7 * 0.018 / (296.8 * 293.15)
     assert default.usable_kg == pytest.approx(m_fill * (1 - 1.0e5 / 2.0e7), rel=1e-12)

@@ -7,10 +7,11 @@ import pytest
 
 from flatfloor.config import load_config
 from flatfloor.messages.types import ThrusterCommand, WheelCommand
+from flatfloor.model.platform import STANDARD_GRAVITY
 from flatfloor.runtime.node import check_node, seconds_to_ns
 from flatfloor.sim.actuators import ValveBank
 from flatfloor.sim.floor import FloorMap
-from flatfloor.sim.kernel import GRAVITY, advance, advance_reference, contact_points
+from flatfloor.sim.kernel import advance, advance_reference, contact_points
 from flatfloor.sim.plant import Plant
 
 CFG = load_config()
@@ -76,8 +77,8 @@ def test_uniform_slope_accelerates_at_g_s_and_does_not_turn(contact, slope):
     floor = FloorMap.from_array(heights, 9.0)
     x = run(plant(np.zeros(7), floor=floor, contact=contact), 10.0)
     ax, ay = 2 * x[0] / 100.0, 2 * x[1] / 100.0
-    assert ax == pytest.approx(-GRAVITY * gx, rel=0.01)
-    assert ay == pytest.approx(-GRAVITY * gy, rel=0.01, abs=1e-12)
+    assert ax == pytest.approx(-STANDARD_GRAVITY * gx, rel=0.01)
+    assert ay == pytest.approx(-STANDARD_GRAVITY * gy, rel=0.01, abs=1e-12)
     assert abs(x[2]) < 1e-9 and abs(x[5]) < 1e-9
 
 

@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from flatfloor.config import PlatformConfig
 from flatfloor.identification.data import Recording
 from flatfloor.identification.floor import FloorBasis
-from flatfloor.sim.actuators import G0 as GRAVITY
+from flatfloor.model.platform import STANDARD_GRAVITY
 
 DT = 0.001
 """The integration grid [s] (the plant's physics step)."""
@@ -221,7 +221,7 @@ class Problem:
             hi = np.clip(lo + 1, 0, n_sub)
             f = (kf - lo)[:, None]
             for mat, target in zip(accels, (fixed_x, fixed_y, fixed_th), strict=True):
-                mat = GRAVITY * mat
+                mat = STANDARD_GRAVITY * mat
                 v = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(mat, axis=0)]) * h
                 c2 = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(
                     v[:-1] * h + mat * (0.5 * h * h), axis=0)])

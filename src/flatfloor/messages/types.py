@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from flatfloor.messages import topics
 from flatfloor.messages.registry import message
+from flatfloor.model.platform import STANDARD_GRAVITY
 
 
 @dataclass(frozen=True, slots=True)
@@ -222,8 +223,8 @@ class ImuSample(Message):
     angular_velocity: float
     linear_acceleration: NDArray[np.float64]
 
-    GRAVITY = 9.80665
-    """Standard gravity [m/s²]: what the accelerometer's z axis reads on a level floor."""
+    GRAVITY = STANDARD_GRAVITY
+    """What the accelerometer's z axis reads on a level floor [m/s²]."""
 
     def to_ros(self) -> dict[str, object]:
         """The ``sensor_msgs/Imu`` fields."""

@@ -45,6 +45,10 @@ layout, body frame."""
 NX = 7
 """State size: [x, y, θ, ẋ, ẏ, θ̇, ω_w] in [m, m, rad, m/s, m/s, rad/s, rad/s]."""
 
+STANDARD_GRAVITY = 9.80665
+"""Standard gravity g₀ [m/s²]: the platform's weight on its pads (the floor's slope force),
+the g₀ of a thruster's specific impulse, what an accelerometer's z axis reads when level."""
+
 
 @dataclass(frozen=True)
 class Platform:

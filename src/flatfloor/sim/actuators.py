@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flatfloor.config import GasConfig
+from flatfloor.model.platform import STANDARD_GRAVITY
 
 
 class ValveBank:
@@ -106,8 +107,6 @@ class ValveBank:
         return profile
 
 
-G0 = 9.80665
-"""Standard gravity [m/s²], the g0 of the specific impulse."""
 
 
 class GasSupply:
@@ -163,7 +162,7 @@ class GasSupply:
         if law not in ("isothermal", "adiabatic"):
             raise ValueError(f"unknown tank law {law!r}")
         self.enabled = enabled
-        self.exhaust_velocity = isp * G0  # c = Isp g0 [m/s]
+        self.exhaust_velocity = isp * STANDARD_GRAVITY  # c = Isp g0 [m/s]
         self.fill_pressure = fill_pressure
         self.k = 1.0 if law == "isothermal" else gamma
         self.regulator_pressure = regulator_pressure

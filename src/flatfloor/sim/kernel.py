@@ -53,12 +53,9 @@ from numba.extending import intrinsic, models, register_model
 from numpy.typing import NDArray
 
 from flatfloor.model import dynamics as _dyn
-from flatfloor.model.platform import Platform
+from flatfloor.model.platform import STANDARD_GRAVITY, Platform
 from flatfloor.sim import floor as _floor
 from flatfloor.sim.floor import CELL_POLY_SIZE, FloorMap
-
-GRAVITY = 9.80665
-"""Standard gravity [m/s²]."""
 
 COULOMB_SMOOTHING = 0.01
 """Wheel speed [rad/s] over which Coulomb friction ramps up (tanh), avoiding chattering."""
@@ -505,7 +502,7 @@ def advance(
     npads = pads.shape[0]
     vector = npads <= LANES
     width = max(npads, LANES)  # L: columns of the per-contact arrays
-    share = mass * GRAVITY / npads
+    share = mass * STANDARD_GRAVITY / npads
     # per-contact arrays, one column per contact (contact-minor, for the vector loads); the
     # scales make the cell polynomials give the pad force [N] directly
     pads_t = np.zeros((2, width))
@@ -678,8 +675,8 @@ def contact_loads(platform: Platform, contact: str, mass: float) -> NDArray[np.f
     mass ``mass`` [kg]: the weight at the centre of mass shared by the pads' statics
     (:meth:`Platform.pad_loads`), or the whole weight on a single contact."""
     if contact == "single":
-        return np.array([mass * GRAVITY])
-    return platform.pad_loads(mass * GRAVITY)
+        return np.array([mass * STANDARD_GRAVITY])
+    return platform.pad_loads(mass * STANDARD_GRAVITY)
 
 
 def contact_wrench(
@@ -715,8 +712,9 @@ def advance_reference(
 ) -> NDArray[np.float64]:
     """Numpy reference of :func:`advance` (slow; for tests and the benchmark's peer), with
     the same optional ``loads``, ``extra`` and ``motor`` (updated in place)."""
-    share = np.full(len(pads), platform.mass * GRAVITY / len(pads)) if loads is None else (
-        np.asarray(loads, dtype=float))
+    weight = platform.mass * STANDARD_GRAVITY
+    share = (np.full(len(pads), weight / len(pads)) if loads is None
+             else np.asarray(loads, dtype=float))
     ex = np.zeros(6) if extra is None else np.asarray(extra, dtype=float)
     lag = ex[0] > 0.0
 
