@@ -344,8 +344,12 @@ class Problem:
             yn = np.concatenate([yw, np.zeros(prior.shape[0])])
         else:
             yn = yw
-        q, r = np.linalg.qr(an, mode="reduced")
-        xn = scipy.linalg.solve_triangular(r, q.T @ yn)
+        # R of [A | y] (Householder, Q never formed: half the work of the reduced QR); its
+        # last column holds Qᵀ y
+        p = an.shape[1]
+        r_aug = np.linalg.qr(np.column_stack([an, yn]), mode="r")
+        r = r_aug[:p, :p]
+        xn = scipy.linalg.solve_triangular(r, r_aug[:p, p])
         x = np.zeros(len(names))
         x[excited] = xn / scale[excited]
         resid = yw - aw @ x
@@ -536,7 +540,7 @@ def _covariance(problem: Problem, nl: NDArray[np.float64], sigmas: dict[str, flo
         lin = np.flatnonzero(sol["excited"])
         pad[:, :len(lin)] = prior * sol["scale"][lin] / scale[:len(lin)]
         jn = np.vstack([jn, pad])
-    _, r = np.linalg.qr(jn, mode="reduced")
+    r = np.linalg.qr(jn, mode="r")
     rinv = scipy.linalg.solve_triangular(r, np.eye(r.shape[0]))
     cn = rinv @ rinv.T
     c = cn / np.outer(scale, scale)
