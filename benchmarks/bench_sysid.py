@@ -11,10 +11,12 @@ floor's slope field against the truth's over the traversed area (correlation).
 The peer, in the same run, is the nominal model: its error against the same truths.
 
 Run: ``.venv/bin/python benchmarks/bench_sysid.py [N_PLANTS] [WORKERS] [--floor flat]
-[--window S]`` (default 20 and 2: about 20 minutes on 2 cores). ``--floor flat`` flies the
-same plants on a level floor: what the platform's parameters come to when no floor is there
-to confound them (no floor correlation then); ``--window S`` is passed to ``flatfloor
-identify``.
+[--window S] [--known-floor]`` (default 20 and 2: about 20 minutes on 2 cores). ``--floor
+flat`` flies the same plants on a level floor: what the platform's parameters come to when no
+floor is there to confound them (no floor correlation then); ``--window S`` is passed to
+``flatfloor identify``; ``--known-floor`` gives ``identify`` the plant's own file as
+``--known-floor`` (a floor known exactly: what a measured floor map gives; no floor is
+learnt, so no correlation either).
 """
 
 from __future__ import annotations
@@ -92,6 +94,10 @@ PAPER_FLOOR = {"map": "default", "height_range": 0.0008, "contact": "pads"}
 FLAT_FLOOR = {"map": "flat", "contact": "pads"}
 
 
+KNOWN_FLOOR = "<the plant's floor>"
+"""Stands for the plant's own configuration file in ``identify``'s arguments."""
+
+
 def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR,
         identify_args: tuple[str, ...] = ()) -> dict[str, Any]:
     from flatfloor.config import load_config
@@ -107,8 +113,10 @@ def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR,
                           str(work / "run")], capture_output=True, text=True)
     if run.returncode:
         return {"seed": seed, "error": run.stderr[-500:]}
+    # --known-floor: the plant's own file, whose floor: is the truth's (a floor known exactly)
+    extra = [str(cfg_file) if a == KNOWN_FLOOR else a for a in identify_args]
     ident = subprocess.run([*CLI, "identify", str(work / "run" / "log.mcap"), "--quiet",
-                            "--out", str(work / "id"), *identify_args], capture_output=True,
+                            "--out", str(work / "id"), *extra], capture_output=True,
                            text=True)
     if ident.returncode:
         return {"seed": seed, "error": ident.stderr[-500:]}
@@ -172,6 +180,8 @@ def main() -> None:
         value = sys.argv[sys.argv.index("--window") + 1]
         args.remove(value)
         identify_args = ("--window", value)
+    if "--known-floor" in sys.argv:
+        identify_args += ("--known-floor", KNOWN_FLOOR)
     n = int(args[0]) if args else 20
     workers = int(args[1]) if len(args) > 1 else 2
     floor_cfg = FLAT_FLOOR if flat else PAPER_FLOOR

@@ -76,6 +76,24 @@ def identified(sysid_log: Path, tmp_path_factory: pytest.TempPathFactory) -> Pat
 def test_a_known_plant_is_identified_to_the_noise_floor(identified: Path) -> None:
     data = json.loads((identified / "identification.json").read_text())
     p = data["parameters"]
+    _assert_to_the_noise_floor(data)
+    # identified.yaml is a config the run takes: both sections, the identified values
+    cfg = load_config([str(identified / "identified.yaml")], [])
+    assert cfg.platform.mass == pytest.approx(p["mass"]["value"])
+    assert cfg.platform.com_offset == pytest.approx(
+        (p["com_offset_x"]["value"], p["com_offset_y"]["value"]))
+    assert cfg.plant.valve_delay == pytest.approx(
+        (p["valve_delay_open"]["value"], p["valve_delay_close"]["value"]))
+    assert [t.force for t in cfg.platform.thrusters] == pytest.approx(
+        [p[f"thruster{i}_force"]["value"] for i in range(8)])
+    assert (identified / "fits.png").stat().st_size > 10_000
+    assert data["floor"] is None and data["not_excited"] == []
+
+
+def _assert_to_the_noise_floor(data: dict[str, Any]) -> None:
+    """Every estimate of ``identification.json`` within :data:`TOLERANCE` of the truth,
+    their σ of the errors' size, the residuals the sensors' noise."""
+    p = data["parameters"]
     z = []
     for key, truth in _truth().items():
         e = p[key]
@@ -107,17 +125,54 @@ def test_a_known_plant_is_identified_to_the_noise_floor(identified: Path) -> Non
     assert data["residual_rms"]["theta"] == pytest.approx(
         math.radians(SENSORS["sigma_angle_deg"]), rel=0.25)
     assert data["residual_rms"]["wheel"] == pytest.approx(SENSORS["sigma_wheel"], rel=0.25)
-    # identified.yaml is a config the run takes: both sections, the identified values
-    cfg = load_config([str(identified / "identified.yaml")], [])
-    assert cfg.platform.mass == pytest.approx(p["mass"]["value"])
-    assert cfg.platform.com_offset == pytest.approx(
-        (p["com_offset_x"]["value"], p["com_offset_y"]["value"]))
-    assert cfg.plant.valve_delay == pytest.approx(
-        (p["valve_delay_open"]["value"], p["valve_delay_close"]["value"]))
-    assert [t.force for t in cfg.platform.thrusters] == pytest.approx(
-        [p[f"thruster{i}_force"]["value"] for i in range(8)])
-    assert (identified / "fits.png").stat().st_size > 10_000
-    assert data["floor"] is None and data["not_excited"] == []
+
+
+@pytest.fixture(scope="module")
+def paper_floor_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The same plant and sensors flown on the paper's floor: (its log, its config file)."""
+    root = tmp_path_factory.mktemp("sysid_floor")
+    cfg = root / "plant.yaml"
+    cfg.write_text(yaml.safe_dump({"plant": PLANT, "sensors": SENSORS, "floor": {
+        "map": "default"}, "controller": {"replan_horizon": 0}}))
+    proc = subprocess.run([sys.executable, "-m", "flatfloor.cli", "run", "sysid", "--config",
+                           str(cfg), "--set", "scenario.duration=120", "--quiet", "--out",
+                           str(root / "run")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return root / "run" / "log.mcap", cfg
+
+
+def test_a_known_floor_is_taken_off_the_motion(paper_floor_log: tuple[Path, Path],
+                                               tmp_path: Path) -> None:
+    log, cfg = paper_floor_log
+    out = tmp_path / "known"
+    assert main(["identify", str(log), "--known-floor", str(cfg), "--out", str(out),
+                 "--quiet"]) == 0
+    data = json.loads((out / "identification.json").read_text())
+    # the platform comes out as on a level floor, and no floor is learnt
+    _assert_to_the_noise_floor(data)
+    assert data["floor"] is None and data["known_floor"]["floor"]["map"] == "default"
+    assert data["known_floor"]["file"] == str(cfg)
+    assert not (out / "floor_height.png").exists()
+    # without it, at the same nonlinear parameters and weights, the floor's push is left in
+    # the residuals: far above the motion capture's noise
+    rec = load_recording(log)
+    sigmas = data["noise_sigma"]
+    nl = [data["parameters"][k]["value"] for k in
+          ("valve_delay_open", "valve_delay_close", "droop", "wheel_motor_time_constant")]
+    level = Problem([rec], Setup.from_config(rec.config), None).solve_linear(
+        np.array(nl), sigmas)
+    rows = level["slices"][0]  # the x channel
+    rms_x = float(np.sqrt(np.mean(level["resid"][rows] ** 2)) * sigmas["x"])
+    assert rms_x > 3 * SENSORS["sigma_position"], rms_x
+
+
+def test_a_missing_known_floor_is_a_one_line_error(sysid_log: Path, tmp_path: Path,
+                                                   capsys: Any) -> None:
+    status = main(["identify", str(sysid_log), "--known-floor", str(tmp_path / "no.yaml"),
+                   "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "no.yaml" in err, err
+    assert not (tmp_path / "o").exists()
 
 
 def test_what_a_log_does_not_excite_is_flagged_not_guessed(sysid_log: Path) -> None:

@@ -33,6 +33,12 @@ def add_identify_parser(sub: Any) -> None:
                    "pads' circle; finer maps need more coverage than a 5-minute log gives)")
     p.add_argument("--no-floor", action="store_true",
                    help="do not learn the floor (a level floor is assumed)")
+    p.add_argument("--known-floor", metavar="FILE.yaml", default=None,
+                   help="the floor is known (measured, or learnt before): the floor: "
+                   "section of FILE (map, size, height_range, roughness, joints) is taken "
+                   "as it, its push along the track is taken off the motion and no floor "
+                   "is learnt; with a long --window the thrusters come out as on a level "
+                   "floor")
     p.add_argument("--window", type=float, default=None, metavar="S",
                    help="length of the stretches whose starting position and velocity are "
                    "unknown [s] (default 12): longer ones use more of each pulse's effect "
@@ -70,17 +76,24 @@ def run_identify(args: argparse.Namespace) -> int:
         if r.cmd_on.shape[1] != setup.n:
             raise ConfigError(f"{p}: {r.cmd_on.shape[1]} valves commanded, the platform has "
                               f"{setup.n} thrusters")
-    floor = None
-    if not args.no_floor:
+    floor = known = known_info = None
+    if args.known_floor is not None:
+        from flatfloor.sim.floor import load_floor
+
+        check_path(args.known_floor, "--known-floor")
+        floor_cfg = load_config([args.known_floor]).floor
+        known = load_floor(floor_cfg)
+        known_info = {"file": str(args.known_floor), "floor": config_to_dict(floor_cfg)}
+    elif not args.no_floor:
         xs = np.concatenate([r.pose[:, 0] for r in recs])
         ys = np.concatenate([r.pose[:, 1] for r in recs])
         floor = FloorBasis.around(xs, ys, args.floor_spacing)
-    result = fit(Problem(recs, setup, floor, window))
+    result = fit(Problem(recs, setup, floor, window, known_floor=known))
     est = physical(result)
     command = "flatfloor identify " + " ".join(args.logs)
     with OutputFolder(out, command, overwrite=args.overwrite) as folder:
         data = write_outputs(folder.building, result, est, list(args.logs),
-                             dict(cfg.get("platform") or {}), command)
+                             dict(cfg.get("platform") or {}), command, known_floor=known_info)
         folder.commit()
     if not args.quiet:
         p = data["parameters"]
@@ -97,6 +110,6 @@ def run_identify(args: argparse.Namespace) -> int:
                          show("valve_delay_close", 1e3, " ms")]))
         flagged = data["not_excited"]
         print(f"not excited: {', '.join(flagged) if flagged else 'none'}")
-        print(f"wrote {out}/: identified.yaml, identification.json, floor_height.png, "
-              "floor_confidence.png, fits.png")
+        maps = "floor_height.png, floor_confidence.png, " if data["floor"] else ""
+        print(f"wrote {out}/: identified.yaml, identification.json, {maps}fits.png")
     return 0

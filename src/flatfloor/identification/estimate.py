@@ -36,6 +36,7 @@ projected out, or its σ is more than half its value) is flagged and left out, n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -50,7 +51,8 @@ from numpy.typing import NDArray
 from flatfloor.config import PlatformConfig
 from flatfloor.identification.data import Recording
 from flatfloor.identification.floor import FloorBasis
-from flatfloor.model.platform import STANDARD_GRAVITY
+from flatfloor.model.platform import STANDARD_GRAVITY, Platform
+from flatfloor.sim.floor import FloorMap
 
 DT = 0.001
 """The integration grid [s] (the plant's physics step)."""
@@ -80,6 +82,15 @@ class Setup:
     com_offset: NDArray[np.float64]  # (2,) nominal centre of mass, geometric centre [m]
     pads: NDArray[np.float64]  # (p, 2) floor contacts, body frame, geometric centre [m]
     pad_shares: NDArray[np.float64]  # (p,) each contact's share of the weight
+    platform: Platform  # the nominal, whole
+
+    def pad_shares_for(self, com_offset: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Each contact's share of the weight with the centre of mass at ``com_offset`` (2,)
+        [m] from the geometric centre (the pads' statics; one contact carries it all)."""
+        if len(self.pads) == 1:
+            return self.pad_shares
+        moved = dataclasses.replace(self.platform, com_offset=np.asarray(com_offset, float))
+        return moved.pad_loads(1.0)
 
     @classmethod
     def from_config(cls, cfg: dict[str, Any]) -> Setup:
@@ -95,7 +106,7 @@ class Setup:
         return cls(p.n_thrusters, np.array(p.positions), np.array(p.directions),
                    np.array(p.forces), p.mass, p.inertia, p.wheel_inertia,
                    p.wheel_torque_limit, p.wheel_speed_limit, np.array(p.com_offset),
-                   pads, shares)
+                   pads, shares, p)
 
 
 def _grid_index(t: NDArray[np.float64], t_grid0: float) -> NDArray[np.int64]:
@@ -166,11 +177,15 @@ class Problem:
     """The regressors of one or more recordings, ready for :meth:`solve`."""
 
     def __init__(self, recordings: Sequence[Recording], setup: Setup, floor: FloorBasis | None,
-                 window_s: float = WINDOW_S) -> None:
+                 window_s: float = WINDOW_S, known_floor: FloorMap | None = None) -> None:
+        """``floor``: the height map's basis to learn (None: none); ``known_floor``: a floor
+        known beforehand (measured, or learnt from other logs), whose push along the logged
+        track is taken off the measurements instead of learnt."""
         self.recs = list(recordings)
         self.setup = setup
         self.floor = floor
         self.window_s = window_s
+        self.known_floor = known_floor
         self._prior_rows: tuple[NDArray[np.float64], NDArray[np.int64]] | None = None
         self.parts = [self._prepare(r) for r in self.recs]
 
@@ -209,29 +224,44 @@ class Problem:
         sgn = np.tanh(w / COULOMB_SMOOTHING)
         fixed_th["k_visc"] = _double(w, k)
         fixed_th["k_coul"] = _double(sgn, k)
-        if self.floor is not None:  # on a 10 ms grid: the floor changes slowly along a track
-            sub = FLOOR_SUBSTEP
-            accels = self.floor.contact_regressors(
-                px[::sub], py[::sub], th[::sub], self.setup.pads, self.setup.pad_shares,
-                self.setup.com_offset, self.setup.mass / self.setup.inertia)
-            kf = k / sub
-            h = sub * DT
-            n_sub = len(px[::sub])  # the integrated columns have n_sub + 1 rows
-            lo = np.clip(np.floor(kf).astype(int), 0, n_sub)
-            hi = np.clip(lo + 1, 0, n_sub)
-            f = (kf - lo)[:, None]
+        sub = FLOOR_SUBSTEP  # on a 10 ms grid: the floor changes slowly along a track
+        part["track"] = (px[::sub], py[::sub], th[::sub])
+        su = self.setup
+        if self.floor is not None:
+            accels = self.floor.contact_regressors(*part["track"], su.pads, su.pad_shares,
+                                                   su.com_offset, su.mass / su.inertia)
             for mat, target in zip(accels, (fixed_x, fixed_y, fixed_th), strict=True):
-                mat = STANDARD_GRAVITY * mat
-                v = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(mat, axis=0)]) * h
-                c2 = np.vstack([np.zeros((1, mat.shape[1])), np.cumsum(
-                    v[:-1] * h + mat * (0.5 * h * h), axis=0)])
-                at = c2[lo] * (1 - f) + c2[hi] * f
+                at = _floor_motion(STANDARD_GRAVITY * mat, k)
                 for j in range(mat.shape[1]):
                     target[f"h{j}"] = at[:, j]
+        part["known"] = self._known_motion(part, k, su.com_offset, su.mass / su.inertia)
         part["fixed"] = (fixed_x, fixed_y, fixed_th)
         part["fixed_w"] = ({"w_visc": _single(-w, ke), "w_coul": _single(-sgn, ke)}
                            if len(ke) else {})
         return part
+
+    def _known_motion(self, part: dict[str, Any], k: NDArray[np.int64],
+                      com: NDArray[np.float64], mass_over_inertia: float
+                      ) -> NDArray[np.float64] | None:
+        """The known floor's push integrated twice along the recording's track, (x, y, θ)
+        at its pose samples ``k``, shape (len(k), 3); None without a known floor."""
+        if self.known_floor is None:
+            return None
+        accels = known_floor_accelerations(
+            self.known_floor, *part["track"], self.setup.pads, self.setup.pad_shares_for(com),
+            com, mass_over_inertia)
+        return _floor_motion(STANDARD_GRAVITY * accels, k)
+
+    def refine_known_floor(self, com_offset: NDArray[np.float64], mass: float,
+                           inertia: float) -> None:
+        """The known floor's push again, with the pads' shares of the weight for this centre
+        of mass (2,) [m] and this mass [kg] and inertia [kg m²] (the identified ones: the
+        nominal's shares are off by a few per cent with a centre of mass 2 cm away, which
+        long windows add up)."""
+        for part in self.parts:
+            part["known"] = self._known_motion(part, part["k"], np.asarray(com_offset, float),
+                                               mass / inertia)
+            part.pop("fixed_projected", None)  # the projected measurements change
 
     # ------------------------------------------------------------------ the system
 
@@ -300,6 +330,10 @@ class Problem:
             if part["P1e"] is not None:
                 chans.append(("wheel", part["fixed_w"], len(rec.enc_w), part["P1e"],
                               rec.enc_w))
+            known = part["known"]
+            if known is not None:  # the known floor's push, off the pose
+                chans = [(c, cols, rows, project, y - known[:, j] if j < 3 else y)
+                         for j, (c, cols, rows, project, y) in enumerate(chans)]
             out, ys = {}, {}
             for chan, cols, rows, project, y in chans:
                 a = np.zeros((rows, len(names)))
@@ -387,6 +421,45 @@ class Problem:
         return rows[keep][:, excited] / scale[excited]
 
 
+def _floor_motion(acc: NDArray[np.float64], k: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Accelerations ``acc`` (g_s, m) on the floor's grid (every :data:`FLOOR_SUBSTEP` steps
+    of the 1 ms grid, held over each step) integrated twice, at the 1 ms grid points ``k``
+    (linear between the floor grid's points): (len(k), m)."""
+    kf = k / FLOOR_SUBSTEP
+    h = FLOOR_SUBSTEP * DT
+    n_sub = len(acc)  # the integrated columns have n_sub + 1 rows
+    lo = np.clip(np.floor(kf).astype(int), 0, n_sub)
+    hi = np.clip(lo + 1, 0, n_sub)
+    f = (kf - lo)[:, None]
+    v = np.vstack([np.zeros((1, acc.shape[1])), np.cumsum(acc, axis=0)]) * h
+    c2 = np.vstack([np.zeros((1, acc.shape[1])), np.cumsum(
+        v[:-1] * h + acc * (0.5 * h * h), axis=0)])
+    return c2[lo] * (1 - f) + c2[hi] * f
+
+
+def known_floor_accelerations(
+    floor: FloorMap, px: NDArray[np.float64], py: NDArray[np.float64],
+    theta: NDArray[np.float64], pads: NDArray[np.float64], shares: NDArray[np.float64],
+    com: NDArray[np.float64], mass_over_inertia: float,
+) -> NDArray[np.float64]:
+    """A known floor's accelerations per unit of gravity, (p̈_x, p̈_y, θ̈) / g as columns
+    (k, 3), of a platform whose geometric centre is at (px, py) [m] with heading theta
+    [rad], each (k,): the pads' pushes as :meth:`FloorBasis.contact_regressors` models them
+    (``pads`` (p, 2) body frame from the geometric centre [m], ``shares`` (p,) of the
+    weight, the torque about ``com`` (2,) [m] times ``mass_over_inertia`` [1/m²])."""
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros((len(px), 3))
+    for (rx, ry), w in zip(pads, shares, strict=True):
+        wx, wy = c * rx - s * ry, s * rx + c * ry  # the pad from the centre, world frame
+        gx, gy = floor.gradient(px + wx, py + wy)
+        lx = wx - (c * com[0] - s * com[1])  # … and from the centre of mass
+        ly = wy - (s * com[0] + c * com[1])
+        out[:, 0] -= w * np.asarray(gx)
+        out[:, 1] -= w * np.asarray(gy)
+        out[:, 2] -= w * mass_over_inertia * (lx * gy - ly * gx)
+    return out
+
+
 def _window_projector(t: NDArray[np.float64], win: NDArray[np.int64], degree: int) -> Any:
     """A function removing, window by window, the least-squares polynomial of ``degree`` in
     t from the columns of an array (the unknown start of each window)."""
@@ -458,7 +531,27 @@ SIGMA0 = {"x": 0.005, "y": 0.005, "theta": math.radians(0.5), "wheel": 0.1}
 def fit(problem: Problem, nl0: Sequence[float] = (0.01, 0.01, 0.01, 0.02),
         iterations: int = 3) -> Fit:
     """Fit the model: the nonlinear parameters by variable projection, the channels'
-    weights from their residuals, then the joint covariance."""
+    weights from their residuals, then the joint covariance. With a known floor its push is
+    then recomputed with the identified centre of mass, mass and inertia
+    (:meth:`Problem.refine_known_floor`) and the fit repeated from there."""
+    result = _fit(problem, nl0, iterations)
+    if problem.known_floor is None:
+        return result
+    est = physical(result)
+    su = problem.setup
+
+    def value(name: str, nominal: float) -> float:
+        e = est.get(name)
+        return float(e.value) if e is not None and e.value is not None else nominal
+
+    com = np.array([value("com_offset_x", float(su.com_offset[0])),
+                    value("com_offset_y", float(su.com_offset[1]))])
+    problem.refine_known_floor(com, value("mass", su.mass), value("inertia", su.inertia))
+    return _fit(problem, result.nonlinear, iterations)
+
+
+def _fit(problem: Problem, nl0: Sequence[float], iterations: int) -> Fit:
+    """One fit of :func:`fit` about the problem's current known floor."""
     sigmas = dict(SIGMA0)
     nl = np.array(nl0, dtype=float)
     lo, hi = np.array(BOUNDS[0]), np.array(BOUNDS[1])

@@ -94,8 +94,10 @@ def _png16(values: NDArray[np.float64], path: Path) -> tuple[float, float]:
 
 
 def write_outputs(out: Path, fit: Fit, est: dict[str, Estimate], logs: list[str],
-                  nominal_platform: dict[str, Any], command: str) -> dict[str, Any]:
-    """Write every output into ``out`` (an existing folder); return the JSON written."""
+                  nominal_platform: dict[str, Any], command: str,
+                  known_floor: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every output into ``out`` (an existing folder); return the JSON written.
+    ``known_floor``: the floor taken as known (its file and ``floor:`` section), if any."""
     cfg = identified_config(fit, est, nominal_platform)
     header = (f"# The platform identified by `{command}`.\n"
               "# platform: the controller's model; plant: the same with the valve delays,\n"
@@ -134,6 +136,7 @@ def write_outputs(out: Path, fit: Fit, est: dict[str, Estimate], logs: list[str]
         "assumed": {"thruster_positions": "nominal (platform.thrusters): a log identifies "
                     "each thruster's lever arm about the centre of mass, not its position"},
         "floor": floor_info,
+        "known_floor": known_floor,
     }
     (out / "identification.json").write_text(json.dumps(data, indent=2, allow_nan=False,
                                                         default=float) + "\n")
