@@ -68,6 +68,14 @@ def run_identify(args: argparse.Namespace) -> int:
     window = WINDOW_S if args.window is None else args.window
     if not (math.isfinite(window) and 2.0 <= window <= 3600.0):
         raise ConfigError(f"--window {args.window}: between 2 and 3600 s")
+    known = known_info = None
+    if args.known_floor is not None:  # read before the logs: a bad file fails at once
+        from flatfloor.sim.floor import load_floor
+
+        check_path(args.known_floor, "--known-floor")
+        floor_cfg = load_config([args.known_floor]).floor
+        known = load_floor(floor_cfg)
+        known_info = {"file": str(args.known_floor), "floor": config_to_dict(floor_cfg)}
     config = config_to_dict(load_config(args.config)) if args.config else None
     recs = [load_recording(p, config) for p in args.logs]
     cfg = recs[0].config
@@ -76,15 +84,8 @@ def run_identify(args: argparse.Namespace) -> int:
         if r.cmd_on.shape[1] != setup.n:
             raise ConfigError(f"{p}: {r.cmd_on.shape[1]} valves commanded, the platform has "
                               f"{setup.n} thrusters")
-    floor = known = known_info = None
-    if args.known_floor is not None:
-        from flatfloor.sim.floor import load_floor
-
-        check_path(args.known_floor, "--known-floor")
-        floor_cfg = load_config([args.known_floor]).floor
-        known = load_floor(floor_cfg)
-        known_info = {"file": str(args.known_floor), "floor": config_to_dict(floor_cfg)}
-    elif not args.no_floor:
+    floor = None
+    if known is None and not args.no_floor:
         xs = np.concatenate([r.pose[:, 0] for r in recs])
         ys = np.concatenate([r.pose[:, 1] for r in recs])
         floor = FloorBasis.around(xs, ys, args.floor_spacing)
