@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 
 from flatfloor.config import PlatformConfig
 from flatfloor.identification.data import Recording
-from flatfloor.identification.floor import FloorBasis
+from flatfloor.identification.floor import FloorBasis, pad_accelerations
 from flatfloor.model.platform import STANDARD_GRAVITY, Platform
 from flatfloor.sim.floor import FloorMap
 
@@ -247,10 +247,9 @@ class Problem:
         at its pose samples ``k``, shape (len(k), 3); None without a known floor."""
         if self.known_floor is None:
             return None
-        accels = known_floor_accelerations(
-            self.known_floor, *part["track"], self.setup.pads, self.setup.pad_shares_for(com),
-            com, mass_over_inertia)
-        return _floor_motion(STANDARD_GRAVITY * accels, k)
+        accels = pad_accelerations(self.known_floor.gradient, *part["track"], self.setup.pads,
+                                   self.setup.pad_shares_for(com), com, mass_over_inertia)
+        return _floor_motion(STANDARD_GRAVITY * np.column_stack(accels), k)
 
     def refine_known_floor(self, com_offset: NDArray[np.float64], mass: float,
                            inertia: float) -> None:
@@ -435,29 +434,6 @@ def _floor_motion(acc: NDArray[np.float64], k: NDArray[np.int64]) -> NDArray[np.
     c2 = np.vstack([np.zeros((1, acc.shape[1])), np.cumsum(
         v[:-1] * h + acc * (0.5 * h * h), axis=0)])
     return c2[lo] * (1 - f) + c2[hi] * f
-
-
-def known_floor_accelerations(
-    floor: FloorMap, px: NDArray[np.float64], py: NDArray[np.float64],
-    theta: NDArray[np.float64], pads: NDArray[np.float64], shares: NDArray[np.float64],
-    com: NDArray[np.float64], mass_over_inertia: float,
-) -> NDArray[np.float64]:
-    """A known floor's accelerations per unit of gravity, (p̈_x, p̈_y, θ̈) / g as columns
-    (k, 3), of a platform whose geometric centre is at (px, py) [m] with heading theta
-    [rad], each (k,): the pads' pushes as :meth:`FloorBasis.contact_regressors` models them
-    (``pads`` (p, 2) body frame from the geometric centre [m], ``shares`` (p,) of the
-    weight, the torque about ``com`` (2,) [m] times ``mass_over_inertia`` [1/m²])."""
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.zeros((len(px), 3))
-    for (rx, ry), w in zip(pads, shares, strict=True):
-        wx, wy = c * rx - s * ry, s * rx + c * ry  # the pad from the centre, world frame
-        gx, gy = floor.gradient(px + wx, py + wy)
-        lx = wx - (c * com[0] - s * com[1])  # … and from the centre of mass
-        ly = wy - (s * com[0] + c * com[1])
-        out[:, 0] -= w * np.asarray(gx)
-        out[:, 1] -= w * np.asarray(gy)
-        out[:, 2] -= w * mass_over_inertia * (lx * gy - ly * gx)
-    return out
 
 
 def _window_projector(t: NDArray[np.float64], win: NDArray[np.int64], degree: int) -> Any:

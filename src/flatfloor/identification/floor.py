@@ -12,6 +12,7 @@ data, not the prior, sets the slope.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -109,19 +110,8 @@ class FloorBasis:
         geometric centre, (p, 2) [m]) the force ``−shares[j] m g ∇h``, and its torque about
         the centre of mass ``com`` (body frame, (2,) [m]) divided by the inertia
         (``mass_over_inertia`` [1/m²])."""
-        c, s = np.cos(theta), np.sin(theta)
-        ax = np.zeros((len(px), self.size))
-        ay = np.zeros_like(ax)
-        alpha = np.zeros_like(ax)
-        for (rx, ry), w in zip(pads, shares, strict=True):
-            wx, wy = c * rx - s * ry, s * rx + c * ry  # the pad from the centre, world frame
-            _, gx, gy = self.design(px + wx, py + wy)
-            lx = wx - (c * com[0] - s * com[1])  # … and from the centre of mass
-            ly = wy - (s * com[0] + c * com[1])
-            ax -= w * gx
-            ay -= w * gy
-            alpha -= w * mass_over_inertia * (lx[:, None] * gy - ly[:, None] * gx)
-        return ax, ay, alpha
+        return pad_accelerations(lambda x, y: self.design(x, y)[1:], px, py, theta, pads,
+                                 shares, com, mass_over_inertia)
 
     def smoothness(self) -> NDArray[np.float64]:
         """Second differences of the coefficients along x and along y, (m, size)."""
@@ -148,3 +138,35 @@ class FloorBasis:
     def to_dict(self) -> dict[str, Any]:
         return {"x0": self.x0, "y0": self.y0, "cells_x": self.cells_x, "cells_y": self.cells_y,
                 "spacing": self.spacing}
+
+
+def pad_accelerations(
+    gradient: Callable[[NDArray[np.float64], NDArray[np.float64]],
+                       tuple[NDArray[np.float64], NDArray[np.float64]]],
+    px: NDArray[np.float64], py: NDArray[np.float64], theta: NDArray[np.float64],
+    pads: NDArray[np.float64], shares: NDArray[np.float64], com: NDArray[np.float64],
+    mass_over_inertia: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The floor's accelerations per unit of gravity, (p̈_x, p̈_y, θ̈) / g, of a platform
+    whose geometric centre is at (px, py) [m] with heading theta [rad], each (k,): at each
+    contact ``pads[j]`` (body frame from the geometric centre, (p, 2) [m]) the force
+    ``−shares[j] m g ∇h``, and its torque about the centre of mass ``com`` (body frame,
+    (2,) [m]) divided by the inertia (``mass_over_inertia`` [1/m²]). ``gradient(x, y)``
+    gives ∇h at k world points, each component (k,) — a known floor — or (k, m) — a
+    basis's columns —; the accelerations have its shape."""
+    c, s = np.cos(theta), np.sin(theta)
+    ax = ay = alpha = None
+    for (rx, ry), w in zip(pads, shares, strict=True):
+        wx, wy = c * rx - s * ry, s * rx + c * ry  # the pad from the centre, world frame
+        gx, gy = (np.asarray(g, dtype=float) for g in gradient(px + wx, py + wy))
+        lx = wx - (c * com[0] - s * com[1])  # … and from the centre of mass
+        ly = wy - (s * com[0] + c * com[1])
+        if gx.ndim == 2:
+            lx, ly = lx[:, None], ly[:, None]
+        if ax is None or ay is None or alpha is None:
+            ax, ay, alpha = np.zeros_like(gx), np.zeros_like(gx), np.zeros_like(gx)
+        ax -= w * gx
+        ay -= w * gy
+        alpha -= w * mass_over_inertia * (lx * gy - ly * gx)
+    assert ax is not None and ay is not None and alpha is not None
+    return ax, ay, alpha
