@@ -238,7 +238,7 @@ def main() -> None:
               f"{max(nerrs):.3g}{unit} | {within}/{len(z)} | {flagged} |")
     corr = [r["floor_corr"] for r in good]
     print(f"\nall estimates within ±3σ: {inside}/{total} = {100 * inside / max(total, 1):.1f} %")
-    if not flat:
+    if not flat and not all(math.isnan(c) for c in corr):  # a floor was learnt
         print(f"floor slope correlation over the traversed area: min {min(corr):.3f}, "
               f"median {np.median(corr):.3f}")
     print(f"sysid runs: e_xy mean {np.mean([r['e_xy_m'] for r in good]) * 100:.2f} cm, "
