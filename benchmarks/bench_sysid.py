@@ -94,12 +94,8 @@ PAPER_FLOOR = {"map": "default", "height_range": 0.0008, "contact": "pads"}
 FLAT_FLOOR = {"map": "flat", "contact": "pads"}
 
 
-KNOWN_FLOOR = "<the plant's floor>"
-"""Stands for the plant's own configuration file in ``identify``'s arguments."""
-
-
 def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR,
-        identify_args: tuple[str, ...] = ()) -> dict[str, Any]:
+        identify_args: tuple[str, ...] = (), known_floor: bool = False) -> dict[str, Any]:
     from flatfloor.config import load_config
     from flatfloor.sim.floor import load_floor
 
@@ -113,8 +109,8 @@ def one(seed: int, root: str, floor_cfg: dict[str, Any] = PAPER_FLOOR,
                           str(work / "run")], capture_output=True, text=True)
     if run.returncode:
         return {"seed": seed, "error": run.stderr[-500:]}
-    # --known-floor: the plant's own file, whose floor: is the truth's (a floor known exactly)
-    extra = [str(cfg_file) if a == KNOWN_FLOOR else a for a in identify_args]
+    # the plant's own file as the known floor: its floor: is the truth's (known exactly)
+    extra = [*identify_args, *(("--known-floor", str(cfg_file)) if known_floor else ())]
     ident = subprocess.run([*CLI, "identify", str(work / "run" / "log.mcap"), "--quiet",
                             "--out", str(work / "id"), *extra], capture_output=True,
                            text=True)
@@ -180,14 +176,13 @@ def main() -> None:
         value = sys.argv[sys.argv.index("--window") + 1]
         args.remove(value)
         identify_args = ("--window", value)
-    if "--known-floor" in sys.argv:
-        identify_args += ("--known-floor", KNOWN_FLOOR)
+    known_floor = "--known-floor" in sys.argv
     n = int(args[0]) if args else 20
     workers = int(args[1]) if len(args) > 1 else 2
     floor_cfg = FLAT_FLOOR if flat else PAPER_FLOOR
     with tempfile.TemporaryDirectory() as root, ProcessPoolExecutor(workers) as pool:
         results = list(pool.map(one, range(n), [root] * n, [floor_cfg] * n,
-                                [identify_args] * n))
+                                [identify_args] * n, [known_floor] * n))
     bad = [r for r in results if "error" in r]
     for r in bad:
         print(f"plant {r['seed']}: {r['error']}")
@@ -200,9 +195,10 @@ def main() -> None:
         "wheel motor lag": ["wheel_motor_time_constant"], "wheel inertia": ["wheel_inertia"],
         "wheel friction": ["wheel_friction_viscous", "wheel_friction_coulomb"],
     }
+    known = ", the floor known (each plant's own file as --known-floor)" if known_floor else ""
     print(f"## {len(good)} random plants, one 300 s sysid log each, floor "
           f"{'level' if flat else 'the paper map (0.8 mm, pads)'}"
-          f"{', identify ' + ' '.join(identify_args) if identify_args else ''}\n")
+          f"{', identify ' + ' '.join(identify_args) if identify_args else ''}{known}\n")
     print("| parameter | worst error | median error | nominal's worst error | within ±3σ "
           "| flagged |")
     print("|---|---|---|---|---|---|")

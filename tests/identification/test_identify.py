@@ -33,17 +33,22 @@ SENSORS = {"sigma_position": 0.0005, "sigma_angle_deg": 0.05, "sigma_wheel": 0.0
            "rate": 20.0}
 
 
-@pytest.fixture(scope="module")
-def sysid_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("sysid")
+def _fly_sysid(root: Path, floor_map: str) -> tuple[Path, Path]:
+    """A 120 s sysid run of :data:`PLANT` with :data:`SENSORS` on the floor ``floor_map``
+    into ``root``: (its log, its config file)."""
     cfg = root / "plant.yaml"
     cfg.write_text(yaml.safe_dump({"plant": PLANT, "sensors": SENSORS, "floor": {
-        "map": "flat"}, "controller": {"replan_horizon": 0}}))
+        "map": floor_map}, "controller": {"replan_horizon": 0}}))
     proc = subprocess.run([sys.executable, "-m", "flatfloor.cli", "run", "sysid", "--config",
                            str(cfg), "--set", "scenario.duration=120", "--quiet", "--out",
                            str(root / "run")], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return root / "run" / "log.mcap"
+    return root / "run" / "log.mcap", cfg
+
+
+@pytest.fixture(scope="module")
+def sysid_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _fly_sysid(tmp_path_factory.mktemp("sysid"), "flat")[0]
 
 
 def _truth() -> dict[str, float]:
@@ -130,15 +135,7 @@ def _assert_to_the_noise_floor(data: dict[str, Any]) -> None:
 @pytest.fixture(scope="module")
 def paper_floor_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """The same plant and sensors flown on the paper's floor: (its log, its config file)."""
-    root = tmp_path_factory.mktemp("sysid_floor")
-    cfg = root / "plant.yaml"
-    cfg.write_text(yaml.safe_dump({"plant": PLANT, "sensors": SENSORS, "floor": {
-        "map": "default"}, "controller": {"replan_horizon": 0}}))
-    proc = subprocess.run([sys.executable, "-m", "flatfloor.cli", "run", "sysid", "--config",
-                           str(cfg), "--set", "scenario.duration=120", "--quiet", "--out",
-                           str(root / "run")], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return root / "run" / "log.mcap", cfg
+    return _fly_sysid(tmp_path_factory.mktemp("sysid_floor"), "default")
 
 
 def test_a_known_floor_is_taken_off_the_motion(paper_floor_log: tuple[Path, Path],
